@@ -1,0 +1,473 @@
+"""Gaussian and mean curvature estimated on a triangle mesh.
+
+Two estimators of our own, both invariant to rigid motion and equivariant to
+uniform scaling (neighbourhoods are topological rings, fits are made in each
+vertex's tangent frame, weights are measured in units of the mesh's own mean
+edge length), and libigl's for comparison:
+
+``edge``
+    The paper's estimator (§2.1, after Ben Shabat's Matlab code): vertex normals
+    as an area-weighted mean of the incident face normals, the normal curvature
+    along every edge from Eq. (7), and a least-squares fit of the second
+    fundamental form to them; ``K = k1 k2`` and ``H = (k1 + k2) / 2``.
+``jet``
+    A weighted least-squares fit of a bivariate polynomial (an osculating jet) of
+    the height over the tangent plane, on the ``rings``-ring neighbourhood, with
+    Gaussian weights; the frame is refined once from the fitted gradient. The
+    curvatures are those of the fitted graph at the vertex. Larger rings average
+    more noise, higher degrees follow fast changes (the bump) with less bias.
+``igl``
+    libigl's ``principal_curvature`` (quadric fitting on a k-ring), for comparison.
+
+Sign convention: the normal follows the faces' orientation (towards +z for the
+model meshes), and a surface that bends towards its normal has positive
+curvature, so the undeformed cornea has ``H > 0`` and ``K > 0``. Eq. (7) of the
+paper is written with ``p_i − p_j``; we use ``p_j − p_i`` to get that sign.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .mesh import edges_of
+
+__all__ = [
+    "CurvatureEstimate",
+    "ESTIMATORS",
+    "DEFAULT_METHOD",
+    "vertex_normals",
+    "ring_neighbourhoods",
+    "edge_curvature",
+    "jet_curvature",
+    "estimate_noise",
+    "auto_rings",
+    "igl_curvature",
+    "estimate_curvature",
+    "relative_rms",
+]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CurvatureEstimate:
+    """Per-vertex curvature, each array of shape (n_vertices,).
+
+    Attributes
+    ----------
+    gaussian : mm⁻²
+    mean : mm⁻¹
+    k1, k2 : principal curvatures, mm⁻¹, ``k1 >= k2``.
+    method : str
+        The estimator that made it, with its options, e.g. ``"jet(rings=3, degree=4)"``.
+    """
+
+    gaussian: np.ndarray
+    mean: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    method: str
+
+
+def _from_gaussian_mean(k: np.ndarray, h: np.ndarray, method: str) -> CurvatureEstimate:
+    disc = np.sqrt(np.maximum(h * h - k, 0.0))
+    return CurvatureEstimate(k, h, h + disc, h - disc, method)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals, shape (n_vertices, 3), unit length.
+
+    The weight of each incident face is its area (the un-normalised cross product).
+    """
+    p = vertices[faces]
+    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    n = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(n, faces[:, k], fn)
+    return _unit(n)
+
+
+def _tangent_frames(normals: np.ndarray, towards: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents ``e1, e2`` with ``(e1, e2, n)`` right-handed, each (n, 3).
+
+    ``e1`` is the tangential part of ``towards`` (the direction to a chosen
+    neighbour), so the frame is carried along by any rigid motion or scaling of
+    the mesh and every fit made in it is exactly equivariant, even where the
+    least-squares problem is nearly singular.
+    """
+    t = towards - np.einsum("ij,ij->i", towards, normals)[:, None] * normals
+    e1 = _unit(t)
+    e2 = np.cross(normals, e1)
+    return e1, e2
+
+
+def _first_neighbour_direction(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``p_j − p_i`` for the lowest-numbered neighbour ``j`` of each vertex, (n, 3)."""
+    e = edges_of(faces)
+    n = len(vertices)
+    src = np.concatenate([e[:, 0], e[:, 1]])
+    dst = np.concatenate([e[:, 1], e[:, 0]])
+    first = np.full(n, np.iinfo(np.int64).max)
+    np.minimum.at(first, src, dst)
+    return vertices[first] - vertices
+
+
+def _mean_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
+    e = edges_of(faces)
+    return float(np.linalg.norm(vertices[e[:, 1]] - vertices[e[:, 0]], axis=1).mean())
+
+
+def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int) -> np.ndarray:
+    """Vertices within ``rings`` edges of each vertex, padded with -1.
+
+    Parameters
+    ----------
+    faces : ndarray, shape (n_faces, 3)
+    n_vertices : int
+    rings : int
+        Topological radius (>= 1).
+
+    Returns
+    -------
+    ndarray, shape (n_vertices, m_max), int64
+        Row ``i`` holds ``i`` itself and its neighbours, then -1 padding.
+    """
+    if rings < 1:
+        raise ValueError(f"rings must be >= 1, got {rings}")
+    e = edges_of(faces)
+    ones = np.ones(len(e), dtype=np.int8)
+    adj = sp.coo_matrix((ones, (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
+    adj = (adj + adj.T + sp.identity(n_vertices, dtype=np.int8, format="coo")).tocsr()
+    adj.data[:] = 1
+    reach = adj
+    for _ in range(rings - 1):
+        reach = reach @ adj
+        reach.data[:] = 1
+    reach = reach.tocsr()
+    reach.sort_indices()
+    counts = np.diff(reach.indptr)
+    out = -np.ones((n_vertices, int(counts.max())), dtype=np.int64)
+    row = np.repeat(np.arange(n_vertices), counts)
+    col = np.arange(reach.nnz) - reach.indptr[row]
+    out[row, col] = reach.indices
+    return out
+
+
+def edge_curvature(vertices: np.ndarray, faces: np.ndarray) -> CurvatureEstimate:
+    """The paper's estimator: edge normal curvatures fitted to a quadratic form.
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (n_vertices, 3)
+    faces : ndarray, shape (n_faces, 3)
+
+    Returns
+    -------
+    CurvatureEstimate
+
+    Notes
+    -----
+    For each edge ``(i, j)`` the normal curvature at ``p_i`` towards ``p_j`` is
+    ``κ = 2 n_i·(p_j − p_i) / |p_j − p_i|²`` (Eq. 7); its direction in the
+    tangent plane is ``(cos θ, sin θ)``. The second fundamental form
+    ``[[b11, b12], [b12, b22]]`` minimises
+    ``Σ (b11 cos²θ + 2 b12 cos θ sin θ + b22 sin²θ − κ)²`` over the 1-ring.
+    """
+    n = len(vertices)
+    normals = vertex_normals(vertices, faces)
+    e1, e2 = _tangent_frames(normals, _first_neighbour_direction(vertices, faces))
+    e = edges_of(faces)
+    src = np.concatenate([e[:, 0], e[:, 1]])
+    dst = np.concatenate([e[:, 1], e[:, 0]])
+    d = vertices[dst] - vertices[src]
+    ni = normals[src]
+    dn = np.einsum("ij,ij->i", d, ni)
+    kappa = 2.0 * dn / np.einsum("ij,ij->i", d, d)
+    t = d - dn[:, None] * ni
+    c = np.einsum("ij,ij->i", t, e1[src])
+    s = np.einsum("ij,ij->i", t, e2[src])
+    length = np.hypot(c, s)
+    c, s = c / length, s / length
+    rows = np.column_stack([c * c, 2 * c * s, s * s])
+    gram = np.zeros((n, 3, 3))
+    rhs = np.zeros((n, 3))
+    np.add.at(gram, src, rows[:, :, None] * rows[:, None, :])
+    np.add.at(rhs, src, rows * kappa[:, None])
+    coef = np.einsum("nij,nj->ni", np.linalg.pinv(gram), rhs)
+    b11, b12, b22 = coef.T
+    k = b11 * b22 - b12**2
+    h = 0.5 * (b11 + b22)
+    return _from_gaussian_mean(k, h, "edge")
+
+
+#: Tikhonov weight on the cubic and higher coefficients, relative to the mean
+#: diagonal of the normal equations.
+_RIDGE = 1e-6
+
+
+def _monomials(u: np.ndarray, v: np.ndarray, degree: int) -> np.ndarray:
+    """Columns ``u^a v^b`` for ``a + b <= degree``, ordered by total degree.
+
+    Shape ``(p,) + u.shape`` with ``p = (degree + 1)(degree + 2) / 2``; row 0
+    is 1, rows 1-2 are ``u, v`` and rows 3-5 are ``u², uv, v²``.
+    """
+    upow = [np.ones_like(u), u]
+    vpow = [np.ones_like(v), v]
+    for _ in range(2, degree + 1):
+        upow.append(upow[-1] * u)
+        vpow.append(vpow[-1] * v)
+    p = (degree + 1) * (degree + 2) // 2
+    out = np.empty((p,) + u.shape)
+    row = 0
+    for tot in range(degree + 1):
+        for a in range(tot, -1, -1):
+            np.multiply(upow[a], vpow[tot - a], out=out[row])
+            row += 1
+    return out
+
+
+def _fit_jets(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    rings: int,
+    degree: int,
+    width: float | None,
+    chunk: int = 2048,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fit height polynomials over ring neighbourhoods in each vertex's tangent frame.
+
+    Returns
+    -------
+    derivs : ndarray, shape (n, 5)
+        ``w_u, w_v, w_uu, w_uv, w_vv`` at the vertex (mm⁻¹ for the second ones).
+    noise_var : ndarray, shape (n,)
+        Residual variance per degree of freedom, mm² (unweighted fits only:
+        ``width=None``; NaN where the fit has no spare degrees of freedom).
+    """
+    if not 2 <= degree <= 5:
+        raise ValueError(f"degree must be 2 to 5, got {degree}")
+    if width is not None and not width > 0:
+        raise ValueError(f"width must be > 0, got {width}")
+    n = len(vertices)
+    scale = rings * _mean_edge_length(vertices, faces)
+    nbr = ring_neighbourhoods(faces, n, rings)
+    normals = vertex_normals(vertices, faces)
+    towards = _first_neighbour_direction(vertices, faces)
+    p_count = (degree + 1) * (degree + 2) // 2
+    # Only the terms above degree 2 are damped: where a one-sided neighbourhood
+    # on the rim cannot determine them, the fit falls back smoothly to a quadric.
+    penalty = np.diag((np.arange(p_count) >= 6).astype(float))
+    derivs = np.empty((n, 5))
+    noise_var = np.full(n, np.nan)
+    for start in range(0, n, chunk):
+        sl = slice(start, min(start + chunk, n))
+        idx = nbr[sl]
+        valid = idx >= 0
+        d = vertices[np.where(valid, idx, 0)] - vertices[sl][:, None, :]
+        if width is None:
+            weight = valid.astype(float)
+        else:
+            r2 = np.einsum("nmk,nmk->nm", d, d)
+            weight = np.exp(-r2 / (2 * (width * scale) ** 2)) * valid
+        nrm = normals[sl]
+        e1, e2 = _tangent_frames(nrm, towards[sl])
+        u = np.einsum("nmk,nk->nm", d, e1) / scale
+        v = np.einsum("nmk,nk->nm", d, e2) / scale
+        w = np.einsum("nmk,nk->nm", d, nrm) / scale
+        basis = _monomials(u, v, degree).transpose(1, 0, 2)  # (b, p, m)
+        wbasis = basis * weight[:, None, :]
+        gram = wbasis @ basis.transpose(0, 2, 1)
+        rhs = wbasis @ w[:, :, None]
+        ridge = _RIDGE * np.trace(gram, axis1=1, axis2=2)[:, None, None] / p_count
+        coef = np.linalg.solve(gram + ridge * penalty, rhs)[..., 0]
+        derivs[sl, 0] = coef[:, 1]
+        derivs[sl, 1] = coef[:, 2]
+        derivs[sl, 2] = 2 * coef[:, 3] / scale
+        derivs[sl, 3] = coef[:, 4] / scale
+        derivs[sl, 4] = 2 * coef[:, 5] / scale
+        if width is None:
+            resid = (w - np.einsum("np,npm->nm", coef, basis)) * valid
+            dof = valid.sum(axis=1) - p_count
+            with np.errstate(invalid="ignore", divide="ignore"):
+                noise_var[sl] = np.where(dof > 0, (resid**2).sum(axis=1) * scale**2 / dof, np.nan)
+    return derivs, noise_var
+
+
+def _graph_curvature(derivs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussian and mean curvature of a graph from its derivatives at a point."""
+    wu, wv, wuu, wuv, wvv = derivs.T
+    g = 1.0 + wu**2 + wv**2
+    k = (wuu * wvv - wuv**2) / g**2
+    h = ((1 + wv**2) * wuu - 2 * wu * wv * wuv + (1 + wu**2) * wvv) / (2 * g**1.5)
+    return k, h
+
+
+def estimate_noise(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Standard deviation of the noise normal to the surface, mm.
+
+    The residuals of unweighted quartic fits over 3-ring neighbourhoods, per
+    degree of freedom; the median over the vertices with full neighbourhoods,
+    corrected to a mean for a χ² distribution. A clean analytic surface gives
+    its fitting error (a few nm or less here).
+    """
+    from scipy.stats import chi2
+
+    _, var = _fit_jets(vertices, faces, rings=3, degree=4, width=None)
+    nbr_count = (ring_neighbourhoods(faces, len(vertices), 3) >= 0).sum(axis=1)
+    full = nbr_count == nbr_count.max()
+    dof = int(nbr_count.max()) - 15
+    sample = var[full & np.isfinite(var)]
+    if sample.size == 0:
+        return 0.0
+    return float(np.sqrt(np.median(sample) * dof / chi2.median(dof)))
+
+
+#: Calibration of the automatic ring count (see :func:`auto_rings`).
+_RINGS_AT_REFERENCE = 5.0
+
+
+def auto_rings(vertices: np.ndarray, faces: np.ndarray, noise: float | None = None) -> int:
+    """A ring count for :func:`jet_curvature` that balances noise against bias.
+
+    For a quartic jet the bias of the second derivatives grows like ``ρ³`` and
+    their noise falls like ``σ h / ρ³`` with the neighbourhood radius ``ρ``; the
+    best radius is ``ρ ∝ (σ h)^{1/6}``, so ``rings = ρ / h ∝ σ^{1/6} h^{−5/6}``.
+    Written without units, ``rings = c (σ/h̄)^{1/6} (√area / h̄)^{2/3}``, which is
+    unchanged by rigid motion and scaling; ``c`` is set so that test A at 20,081
+    vertices and 90 dB gets 5 rings, its best (the README's table). Clamped to 2–12.
+    """
+    hbar = _mean_edge_length(vertices, faces)
+    sigma = estimate_noise(vertices, faces) if noise is None else noise
+    p = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum()
+    # Reference: h̄ of the 20,081-vertex lattice (h = 1/16 mm; edges h, h, h√2) and
+    # σ = 10^(−90/20) mm, area π·25 mm².
+    h_ref = 0.0625 * (2 + np.sqrt(2)) / 3
+    ref = (10 ** -4.5 / h_ref) ** (1 / 6) * (np.sqrt(np.pi * 25) / h_ref) ** (2 / 3)
+    value = (sigma / hbar) ** (1 / 6) * (np.sqrt(area) / hbar) ** (2 / 3)
+    rings = _RINGS_AT_REFERENCE * value / ref
+    return int(np.clip(np.round(rings), 2, 12))
+
+
+def jet_curvature(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    rings: int | None = None,
+    degree: int = 4,
+    width: float = 1.0,
+) -> CurvatureEstimate:
+    """Curvature of a weighted polynomial height fit over ring neighbourhoods.
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (n_vertices, 3)
+    faces : ndarray, shape (n_faces, 3)
+    rings : int, optional
+        Topological radius of each vertex's neighbourhood; by default chosen
+        from the estimated noise and the mesh spacing by :func:`auto_rings`.
+    degree : int
+        Total degree of the fitted polynomial, 2 to 5.
+    width : float
+        Standard deviation of the Gaussian weights in units of
+        ``rings × mean edge length``.
+
+    Returns
+    -------
+    CurvatureEstimate
+
+    Notes
+    -----
+    In the tangent frame ``(e1, e2, n)`` of vertex ``i`` (``n`` the area-weighted
+    normal, ``e1`` towards its lowest-numbered neighbour) the neighbours are
+    ``(u, v, w)``; we fit ``w ≈ Σ c_ab u^a v^b`` with weights
+    ``exp(−|p_j − p_i|² / (2 s²))``, ``s = width · rings · h̄``. With the fitted
+    derivatives ``w_u, w_v, w_uu, w_uv, w_vv`` at ``(0, 0)``,
+    ``K = (w_uu w_vv − w_uv²) / (1 + w_u² + w_v²)²`` and ``H`` is the graph's mean
+    curvature, so the tilt of the normal estimate costs nothing.
+    """
+    if rings is None:
+        rings = auto_rings(vertices, faces)
+    rings = int(rings)
+    derivs, _ = _fit_jets(vertices, faces, rings, degree, width)
+    k, h = _graph_curvature(derivs)
+    return _from_gaussian_mean(k, h, f"jet(rings={rings}, degree={degree})")
+
+
+def igl_curvature(vertices: np.ndarray, faces: np.ndarray, radius: int = 5) -> CurvatureEstimate:
+    """Libigl's ``principal_curvature`` (quadric fit on a ``radius``-ring).
+
+    The signs are turned to this module's convention (positive towards the
+    area-weighted vertex normal).
+    """
+    import igl
+
+    out = igl.principal_curvature(vertices, faces.astype(np.int64), radius)
+    pd1, pd2, pv1, pv2 = out[:4]
+    k = pv1 * pv2
+    h = 0.5 * (pv1 + pv2)
+    # libigl's mean curvature sign: compare with the discrete mean-curvature
+    # normal (cotangent Laplacian of the positions) along our normals.
+    normals = vertex_normals(vertices, faces)
+    lap = igl.cotmatrix(vertices, faces) @ vertices
+    sign = np.sign(np.einsum("ij,ij->i", lap, normals))
+    if np.median(sign * np.sign(h)) < 0:
+        h = -h
+    return _from_gaussian_mean(k, h, f"igl(radius={radius})")
+
+
+ESTIMATORS: dict[str, Callable[..., CurvatureEstimate]] = {
+    "edge": edge_curvature,
+    "jet": jet_curvature,
+    "igl": igl_curvature,
+}
+
+#: The default estimator name.
+DEFAULT_METHOD = "jet"
+
+
+def estimate_curvature(
+    vertices: np.ndarray, faces: np.ndarray, method: str = DEFAULT_METHOD, **options: float
+) -> CurvatureEstimate:
+    """Estimate curvature with a named estimator.
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (n_vertices, 3)
+    faces : ndarray, shape (n_faces, 3)
+    method : {"jet", "edge", "igl"}
+    **options
+        Passed to the estimator (for ``jet``: ``rings``, ``degree``, ``width``).
+
+    Raises
+    ------
+    ValueError
+        For an unknown method or option.
+    """
+    try:
+        fn = ESTIMATORS[method]
+    except KeyError:
+        raise ValueError(
+            f"unknown curvature method {method!r}; allowed: {', '.join(ESTIMATORS)}"
+        ) from None
+    try:
+        est = fn(vertices, faces, **options)
+    except TypeError as exc:
+        raise ValueError(f"bad option for curvature method {method!r}: {exc}") from None
+    log.debug("curvature by %s on %d vertices", est.method, len(vertices))
+    return est
+
+
+def relative_rms(estimate: np.ndarray, exact: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """``RMS(estimate − exact) / RMS(exact)`` over the masked vertices."""
+    if mask is not None:
+        estimate, exact = estimate[mask], exact[mask]
+    return float(np.sqrt(np.mean((estimate - exact) ** 2) / np.mean(exact**2)))

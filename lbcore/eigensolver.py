@@ -1,0 +1,184 @@
+"""The k smallest eigenpairs of ``C f = λ B f`` (Eq. 4).
+
+Because ``B`` is diagonal the problem is solved in the standard form
+``A = B^{-1/2} C B^{-1/2}``, ``y = B^{1/2} f``, in shift-invert mode about a small
+negative shift ``σ = −1 / area`` (so ``C − σB`` is positive definite and is
+factorised once by a sparse Cholesky, CHOLMOD through ``cholespy``). Eigenvectors
+come back B-orthonormal (``ΦᵀBΦ = I``) and sorted by ascending eigenvalue.
+
+``arpack`` is scipy's ``eigsh`` (implicitly restarted Lanczos, ARPACK), the
+method the paper's Matlab ``eigs`` uses too; ``dense`` is LAPACK on the full
+matrix, for small meshes and tests.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .operators import Operators
+
+__all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis", "CholeskyFactor"]
+
+log = logging.getLogger(__name__)
+
+SOLVERS = ("arpack", "dense")
+DEFAULT_SOLVER = "arpack"
+
+
+@dataclass(frozen=True)
+class Eigenbasis:
+    """Eigenpairs of ``C φ = λ B φ``.
+
+    Attributes
+    ----------
+    values : ndarray, shape (k,)
+        Eigenvalues, ascending, mm⁻²; ``values[0] ≈ 0`` for Neumann.
+    vectors : ndarray, shape (n_vertices, k)
+        B-orthonormal eigenvectors (zero on the boundary for Dirichlet), mm⁻¹.
+    solver : str
+        The method that computed them.
+    max_residual : float
+        Largest ``‖Cφ − λBφ‖ / (|λ| ‖Bφ‖ + ‖Cφ‖)`` over the pairs.
+    """
+
+    values: np.ndarray
+    vectors: np.ndarray
+    solver: str
+    max_residual: float
+
+    @property
+    def k(self) -> int:
+        """Number of eigenpairs."""
+        return int(self.values.shape[0])
+
+
+class CholeskyFactor:
+    """Sparse Cholesky factor of a symmetric positive definite matrix (CHOLMOD).
+
+    Parameters
+    ----------
+    matrix : scipy.sparse matrix, shape (n, n)
+        Symmetric positive definite.
+    """
+
+    def __init__(self, matrix: sp.spmatrix) -> None:
+        from cholespy import CholeskySolverD, MatrixType
+
+        m = sp.csc_matrix(matrix)
+        m.sort_indices()
+        self.n = m.shape[0]
+        self._solver = CholeskySolverD(
+            self.n,
+            m.indptr.astype(np.int32),
+            m.indices.astype(np.int32),
+            m.data.astype(np.float64),
+            MatrixType.CSC,
+        )
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """Solve for one (n,) or many (n, r) right-hand sides."""
+        b = np.ascontiguousarray(rhs, dtype=np.float64)
+        x = np.empty_like(b)
+        self._solver.solve(b, x)
+        return x
+
+
+def residuals(stiffness: sp.spmatrix, mass: np.ndarray, values: np.ndarray,
+              vectors: np.ndarray) -> np.ndarray:
+    """Relative residual of each pair, shape (k,).
+
+    ``‖Cφ − λBφ‖ / (|λ|‖Bφ‖ + ‖Cφ‖)``; for a null mode (λ ≈ 0, where both terms of
+    the denominator are round-off) the denominator is floored at
+    ``√ε · ‖C‖₁ ‖φ‖``, which turns the ratio into a backward error.
+    """
+    cphi = stiffness @ vectors
+    bphi = mass[:, None] * vectors
+    num = np.linalg.norm(cphi - bphi * values[None, :], axis=0)
+    den = np.abs(values) * np.linalg.norm(bphi, axis=0) + np.linalg.norm(cphi, axis=0)
+    norm_c = abs(stiffness).sum(axis=0).max()
+    floor = np.sqrt(np.finfo(float).eps) * norm_c * np.linalg.norm(vectors, axis=0)
+    return num / np.maximum(den, floor)
+
+
+def _arpack(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    n = c.shape[0]
+    sigma = -1.0 / m.sum()
+    root = np.sqrt(m)
+    dinv = 1.0 / root
+    factor = CholeskyFactor(c - sigma * sp.diags(m))
+
+    def op_inv(y: np.ndarray) -> np.ndarray:
+        # A − σI = B^{-1/2} (C − σB) B^{-1/2}, so (A − σI)⁻¹ = B^{1/2} (C − σB)⁻¹ B^{1/2}.
+        return root * factor.solve(root * y)
+
+    def op(y: np.ndarray) -> np.ndarray:
+        return dinv * (c @ (dinv * y))
+
+    a = spla.LinearOperator((n, n), matvec=op, dtype=np.float64)
+    inv = spla.LinearOperator((n, n), matvec=op_inv, dtype=np.float64)
+    v0 = np.random.default_rng(seed).standard_normal(n)
+    vals, y = spla.eigsh(a, k=k, sigma=sigma, which="LM", OPinv=inv, v0=v0, tol=0.0)
+    return vals, dinv[:, None] * y
+
+
+def _dense(c: sp.csc_matrix, m: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    vals, vecs = sla.eigh(c.toarray(), np.diag(m), subset_by_index=[0, k - 1])
+    return vals, vecs
+
+
+def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
+                     seed: int = 0) -> Eigenbasis:
+    """The ``k`` smallest eigenpairs of ``C φ = λ B φ``.
+
+    Parameters
+    ----------
+    ops : Operators
+        Stiffness and mass.
+    k : int
+        Number of eigenpairs, ``1 <= k < n_free``.
+    solver : {"arpack", "dense"}
+        See the module docstring.
+    seed : int
+        Seeds the start vector, so a result is reproducible.
+
+    Returns
+    -------
+    Eigenbasis
+
+    Raises
+    ------
+    ValueError
+        For ``k`` out of range or an unknown solver.
+    """
+    c, m = ops.restricted()
+    n = c.shape[0]
+    if not isinstance(k, (int, np.integer)) or not 1 <= k < n:
+        raise ValueError(
+            f"k must be an integer from 1 to {n - 1} (fewer than the vertices), got {k!r}"
+        )
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown eigensolver {solver!r}; allowed: {', '.join(SOLVERS)}")
+    if solver == "dense":
+        vals, vecs = _dense(c, m, int(k))
+    else:
+        vals, vecs = _arpack(c, m, int(k), seed)
+    order = np.argsort(vals)
+    vals, vecs = vals[order], vecs[:, order]
+    # φ0 (and any eigenvector with a clearly non-zero B-weighted sum) is given a
+    # positive sum; other signs are the solver's, and nothing downstream uses them.
+    s = m @ vecs
+    flip = np.where(np.abs(s) > 1e-8 * np.sqrt(m.sum()), np.sign(s), 1.0)
+    vecs = vecs * flip
+    res = residuals(c, m, vals, vecs)
+    if len(ops.free) != len(ops.mass):
+        full = np.zeros((len(ops.mass), vecs.shape[1]))
+        full[ops.free] = vecs
+        vecs = full
+    log.debug("%s: %d eigenpairs, max residual %.2e", solver, k, res.max())
+    return Eigenbasis(vals, vecs, solver, float(res.max()))

@@ -1,0 +1,248 @@
+"""The analytic cornea model of the paper: biconic elevation with a Gaussian bump.
+
+Eq. (8) gives the anterior elevation ``z(x, y)`` and Eq. (9) the thickness
+``t(x, y)``; both are evaluated here together with their exact first and second
+derivatives, from which the exact Gaussian, mean and principal curvatures follow.
+These exact values are the ground truth every mesh estimator is measured against.
+
+Conventions: lengths in mm, curvatures in mm⁻¹ (Gaussian curvature in mm⁻²). The
+surface normal points towards +z (away from the eye's interior when z grows
+outwards), so the undeformed cornea has ``H > 0`` and ``K > 0``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
+
+__all__ = [
+    "CorneaParams",
+    "PRESETS",
+    "PARAM_NAMES",
+    "ModelGeometry",
+    "evaluate",
+    "exact_curvature",
+]
+
+
+@dataclass(frozen=True)
+class CorneaParams:
+    """Parameters of Eq. (8) and Eq. (9).
+
+    Attributes
+    ----------
+    rx, ry : float
+        Apical radii of curvature of the biconic along x and y, mm (> 0).
+    qx, qy : float
+        Conic asphericities along x and y (dimensionless).
+    h0 : float
+        Height of the Gaussian keratoconus bump, mm (< ``base_thickness``).
+    sigma_x, sigma_y : float
+        Widths of the bump, mm (> 0).
+    x0, y0 : float
+        Centre of the bump, mm.
+    piston : float
+        Constant elevation offset, mm (the paper uses 10 to keep z positive).
+    aperture : float
+        Radius of the circular domain, mm (> 0).
+    base_thickness : float
+        Thickness without the bump, mm (> 0); Eq. (9) uses 0.5 mm.
+    """
+
+    rx: float = 7.79
+    ry: float = 7.61
+    qx: float = -0.27
+    qy: float = -0.27
+    h0: float = 0.2
+    sigma_x: float = 0.5
+    sigma_y: float = 0.5
+    x0: float = 1.5
+    y0: float = -1.5
+    piston: float = 10.0
+    aperture: float = 5.0
+    base_thickness: float = 0.5
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Check the parameters; raise ``ValueError`` naming the culprit.
+
+        Raises
+        ------
+        ValueError
+            If a value is not finite, a radius or width is not positive, the
+            conic's square root goes negative (or to zero) somewhere inside the
+            aperture, or the bump would make the thickness non-positive.
+        """
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{f.name} must be a finite number, got {value!r}")
+        for name in ("rx", "ry", "sigma_x", "sigma_y", "aperture", "base_thickness"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0 mm, got {getattr(self, name)!r}")
+        r2 = self.aperture**2
+        for q, rr, qn, rn in ((self.qx, self.rx, "qx", "rx"), (self.qy, self.ry, "qy", "ry")):
+            if (1.0 + q) * r2 / rr**2 >= 1.0:
+                limit = rr**2 / r2 - 1.0
+                raise ValueError(
+                    f"{qn}={q:g} with {rn}={rr:g} mm makes the conic's square root negative "
+                    f"inside the {self.aperture:g} mm aperture: need {qn} < {limit:.4g} "
+                    f"(or a larger {rn})"
+                )
+        if self.h0 >= self.base_thickness:
+            raise ValueError(
+                f"h0={self.h0:g} mm must be < base_thickness={self.base_thickness:g} mm "
+                "(the thickness 0.5 mm - bump would not stay positive)"
+            )
+
+    def with_values(self, **changes: float) -> CorneaParams:
+        """Return a copy with some parameters changed (validated).
+
+        Raises
+        ------
+        ValueError
+            For an unknown name or an invalid combination.
+        """
+        unknown = sorted(set(changes) - set(PARAM_NAMES) - {"aperture", "base_thickness"})
+        if unknown:
+            raise ValueError(
+                f"unknown parameter {unknown[0]!r}; allowed: {', '.join(PARAM_NAMES)}"
+            )
+        return replace(self, **{k: float(v) for k, v in changes.items()})
+
+    def as_dict(self) -> dict[str, float]:
+        """All parameters as a plain ``dict``."""
+        return asdict(self)
+
+
+#: Names accepted by ``--set`` and ``CorneaParams.with_values``.
+PARAM_NAMES: tuple[str, ...] = (
+    "rx", "ry", "qx", "qy", "h0", "sigma_x", "sigma_y", "x0", "y0", "piston",
+)
+
+#: Named parameter sets: the paper's test A (§3) and the three stages of Fig. 5.
+PRESETS: dict[str, CorneaParams] = {
+    "A": CorneaParams(),
+    "fig5-A": CorneaParams(h0=0.264, sigma_x=0.98, sigma_y=0.98),
+    "fig5-B": CorneaParams(h0=0.332, sigma_x=1.49, sigma_y=1.49),
+    "fig5-C": CorneaParams(h0=0.4, sigma_x=2.0, sigma_y=2.0),
+}
+
+
+@dataclass(frozen=True)
+class ModelGeometry:
+    """The model and its derivatives at a set of points, each array of shape (n,).
+
+    Attributes
+    ----------
+    z : elevation, Eq. (8), mm.
+    zx, zy : first derivatives (dimensionless).
+    zxx, zxy, zyy : second derivatives, mm⁻¹.
+    thickness : Eq. (9), mm.
+    """
+
+    z: np.ndarray
+    zx: np.ndarray
+    zy: np.ndarray
+    zxx: np.ndarray
+    zxy: np.ndarray
+    zyy: np.ndarray
+    thickness: np.ndarray
+
+
+def _bump(p: CorneaParams, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
+    dx = x - p.x0
+    dy = y - p.y0
+    sx2 = p.sigma_x**2
+    sy2 = p.sigma_y**2
+    g = p.h0 * np.exp(-(dx**2) / (2 * sx2) - dy**2 / (2 * sy2))
+    gx = -g * dx / sx2
+    gy = -g * dy / sy2
+    gxx = g * (dx**2 / sx2**2 - 1.0 / sx2)
+    gyy = g * (dy**2 / sy2**2 - 1.0 / sy2)
+    gxy = g * dx * dy / (sx2 * sy2)
+    return g, gx, gy, gxx, gxy, gyy
+
+
+def evaluate(p: CorneaParams, x: np.ndarray, y: np.ndarray) -> ModelGeometry:
+    """Evaluate Eq. (8), Eq. (9) and the exact derivatives of Eq. (8).
+
+    Parameters
+    ----------
+    p : CorneaParams
+        Model parameters.
+    x, y : ndarray, shape (n,)
+        Cartesian positions in mm, inside the aperture.
+
+    Returns
+    -------
+    ModelGeometry
+        Elevation, its derivatives and thickness at the points.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    a = (1.0 + p.qx) / p.rx**2
+    b = (1.0 + p.qy) / p.ry**2
+    s = x**2 / p.rx + y**2 / p.ry
+    sx = 2 * x / p.rx
+    sy = 2 * y / p.ry
+    sxx = 2 / p.rx
+    syy = 2 / p.ry
+    d = 1.0 - a * x**2 - b * y**2
+    if np.any(d <= 0):
+        raise ValueError("the conic's square root is negative at some of the points")
+    q = np.sqrt(d)
+    dx_, dy_ = -2 * a * x, -2 * b * y
+    qx = dx_ / (2 * q)
+    qy = dy_ / (2 * q)
+    qxx = -2 * a / (2 * q) - dx_**2 / (4 * q**3)
+    qyy = -2 * b / (2 * q) - dy_**2 / (4 * q**3)
+    qxy = -dx_ * dy_ / (4 * q**3)
+    w = 1.0 + q
+    u = 1.0 / w
+    ux = -qx / w**2
+    uy = -qy / w**2
+    uxx = -qxx / w**2 + 2 * qx**2 / w**3
+    uyy = -qyy / w**2 + 2 * qy**2 / w**3
+    uxy = -qxy / w**2 + 2 * qx * qy / w**3
+    g, gx, gy, gxx, gxy, gyy = _bump(p, x, y)
+    z = p.piston + s * u + g
+    zx = sx * u + s * ux + gx
+    zy = sy * u + s * uy + gy
+    zxx = sxx * u + 2 * sx * ux + s * uxx + gxx
+    zyy = syy * u + 2 * sy * uy + s * uyy + gyy
+    zxy = sx * uy + sy * ux + s * uxy + gxy
+    thickness = p.base_thickness - g
+    return ModelGeometry(z, zx, zy, zxx, zxy, zyy, thickness)
+
+
+def exact_curvature(geom: ModelGeometry) -> dict[str, np.ndarray]:
+    """Exact curvatures of the graph ``z(x, y)`` with the normal towards +z.
+
+    Parameters
+    ----------
+    geom : ModelGeometry
+        Derivatives from :func:`evaluate`.
+
+    Returns
+    -------
+    dict
+        ``gaussian`` (mm⁻²), ``mean``, ``k1`` (≥ ``k2``) and ``k2`` (mm⁻¹), each (n,).
+
+    Notes
+    -----
+    With ``W = 1 + z_x² + z_y²`` (the determinant of the first fundamental form,
+    written correctly: the paper prints ``(1 + z_x)²`` for ``g11``),
+    ``K = (z_xx z_yy − z_xy²) / W²`` and
+    ``H = ((1 + z_y²) z_xx − 2 z_x z_y z_xy + (1 + z_x²) z_yy) / (2 W^{3/2})``.
+    """
+    zx, zy, zxx, zxy, zyy = geom.zx, geom.zy, geom.zxx, geom.zxy, geom.zyy
+    w = 1.0 + zx**2 + zy**2
+    k = (zxx * zyy - zxy**2) / w**2
+    h = ((1 + zy**2) * zxx - 2 * zx * zy * zxy + (1 + zx**2) * zyy) / (2 * w**1.5)
+    disc = np.sqrt(np.maximum(h**2 - k, 0.0))
+    return {"gaussian": k, "mean": h, "k1": h + disc, "k2": h - disc}

@@ -1,0 +1,102 @@
+"""The discrete Laplace–Beltrami operator: cotangent stiffness and lumped mass.
+
+Eq. (3) writes the operator as ``L = B⁻¹ C``; Eq. (4) turns its spectrum into the
+generalised symmetric problem ``C f = λ B f``. We assemble both with libigl:
+
+* ``C = −cotmatrix(V, F)``: symmetric positive semi-definite, ``C·1 = 0``. libigl's
+  matrix is negative semi-definite; it is negated here, once.
+* ``B = massmatrix(V, F, VORONOI)``: diagonal, the mixed Voronoi vertex areas of
+  Meyer et al. (mm²), summing to the mesh area.
+
+The natural (Neumann) boundary condition needs nothing more: the cotangent
+formula on an open mesh already is its weak form. ``dirichlet`` removes the
+boundary vertices instead (the eigenfunctions vanish there).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .mesh import boundary_vertices
+
+__all__ = ["Operators", "assemble", "BOUNDARY_CONDITIONS"]
+
+BOUNDARY_CONDITIONS = ("neumann", "dirichlet")
+
+
+@dataclass(frozen=True)
+class Operators:
+    """Stiffness and mass of one mesh.
+
+    Attributes
+    ----------
+    stiffness : scipy.sparse.csc_matrix, shape (n, n)
+        ``C``, symmetric positive semi-definite (dimensionless).
+    mass : ndarray, shape (n,)
+        Diagonal of ``B``, lumped vertex areas, mm².
+    free : ndarray, shape (n_free,), int64
+        Vertices the eigenproblem is solved on (all of them for Neumann; the
+        interior ones for Dirichlet).
+    boundary : str
+        ``"neumann"`` or ``"dirichlet"``.
+    """
+
+    stiffness: sp.csc_matrix
+    mass: np.ndarray
+    free: np.ndarray
+    boundary: str = "neumann"
+
+    @property
+    def area(self) -> float:
+        """Total mesh area, mm²."""
+        return float(self.mass.sum())
+
+    def restricted(self) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``C`` and the mass diagonal on the free vertices."""
+        if len(self.free) == len(self.mass):
+            return self.stiffness, self.mass
+        c = self.stiffness[self.free][:, self.free].tocsc()
+        return c, self.mass[self.free]
+
+
+def assemble(vertices: np.ndarray, faces: np.ndarray, boundary: str = "neumann") -> Operators:
+    """Assemble ``C`` and ``B`` for a triangle mesh.
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (n_vertices, 3)
+        Positions, mm.
+    faces : ndarray, shape (n_faces, 3)
+    boundary : {"neumann", "dirichlet"}
+
+    Returns
+    -------
+    Operators
+
+    Raises
+    ------
+    ValueError
+        For an unknown boundary condition or a mesh with degenerate triangles.
+    """
+    import igl
+
+    if boundary not in BOUNDARY_CONDITIONS:
+        raise ValueError(
+            f"boundary must be one of {', '.join(BOUNDARY_CONDITIONS)}, got {boundary!r}"
+        )
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    c = (-igl.cotmatrix(v, f)).tocsc()
+    m = igl.massmatrix(v, f, igl.MASSMATRIX_TYPE_VORONOI).diagonal().copy()
+    if not np.all(np.isfinite(c.data)) or not np.all(m > 0):
+        raise ValueError("the mesh has degenerate triangles or unused vertices")
+    # Symmetrise exactly (libigl's sums can differ in the last bit).
+    c = ((c + c.T) * 0.5).tocsc()
+    if boundary == "neumann":
+        free = np.arange(len(v))
+    else:
+        free = np.setdiff1d(np.arange(len(v)), boundary_vertices(f))
+    return Operators(c, m, free, boundary)
