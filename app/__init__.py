@@ -1,0 +1,1 @@
+"""The lbviewer desktop window (PySide6 + pyvistaqt + superqt) over the lbcore engine."""

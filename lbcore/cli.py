@@ -110,7 +110,25 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("b", help="second .npz")
     d.add_argument("--field", default="gaussian", choices=sorted(FIELDS))
     d.add_argument("--n", type=int, help="shape-DNA length (default: all both support)")
+    t = sub.add_parser("curvature-table",
+                       help="accuracy of every curvature estimator on test A (README table)")
+    t.add_argument("--grids", default="40,80,120", help="lattice sizes (default: the paper's)")
+    t.add_argument("--snrs", default="clean,90,80,70", help="noise levels in dB, or 'clean'")
+    t.add_argument("--seed", type=int, default=0)
     return parser
+
+
+def _curvature_table(args: argparse.Namespace) -> int:
+    from .accuracy import curvature_table, format_markdown
+
+    try:
+        grids = [int(g) for g in args.grids.split(",")]
+        snrs = [None if s.strip() == "clean" else float(s) for s in args.snrs.split(",")]
+    except ValueError:
+        raise UsageError("--grids takes integers and --snrs numbers or 'clean', "
+                         "comma-separated") from None
+    print(format_markdown(curvature_table(grids, snrs, seed=args.seed)))
+    return 0
 
 
 def _settings(args: argparse.Namespace) -> Settings:
@@ -202,9 +220,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
-        if args.command == "analyze":
-            return _analyze(args)
-        return _distance(args)
+        commands = {"analyze": _analyze, "distance": _distance,
+                    "curvature-table": _curvature_table}
+        return commands[args.command](args)
     except (ValueError, UsageError) as exc:
         print(f"lbcore {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,90 @@
+"""Accuracy of the curvature estimators against the model's exact curvature.
+
+The table of the README: relative RMS error of K and H over r < 4.5 mm on
+test A, for every density × noise level × estimator.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from .analysis import ERROR_RADIUS
+from .curvature import estimate_curvature, relative_rms
+from .model import PRESETS, CorneaParams
+from .surface import model_surface
+
+__all__ = ["AccuracyRow", "curvature_table", "format_markdown", "DEFAULT_METHODS"]
+
+log = logging.getLogger(__name__)
+
+#: Estimators of the table, each with its options.
+DEFAULT_METHODS: tuple[tuple[str, dict], ...] = (("jet", {}), ("edge", {}), ("igl", {}))
+
+
+@dataclass(frozen=True)
+class AccuracyRow:
+    """One cell of the table: an estimator on one surface."""
+
+    n_vertices: int
+    snr_db: float | None
+    method: str
+    gaussian_rel_rms: float
+    mean_rel_rms: float
+    seconds: float
+
+
+def curvature_table(
+    grids: Iterable[int] = (40, 80, 120),
+    snrs: Iterable[float | None] = (None, 90.0, 80.0, 70.0),
+    methods: Iterable[tuple[str, dict]] = DEFAULT_METHODS,
+    params: CorneaParams | None = None,
+    seed: int = 0,
+) -> list[AccuracyRow]:
+    """Measure every estimator on every density and noise level.
+
+    Parameters
+    ----------
+    grids : lattice steps across the radius (40, 80, 120 are the paper's densities).
+    snrs : noise levels in dB, ``None`` for none.
+    methods : (name, options) pairs for :func:`lbcore.curvature.estimate_curvature`.
+    params : model parameters (default test A).
+    seed : noise seed.
+
+    Returns
+    -------
+    list of AccuracyRow
+    """
+    p = params or PRESETS["A"]
+    rows = []
+    methods = list(methods)
+    for grid in grids:
+        for snr in snrs:
+            s = model_surface(p, grid, snr, seed)
+            mask = s.radius_mask(ERROR_RADIUS)
+            for name, options in methods:
+                t0 = time.perf_counter()
+                est = estimate_curvature(s.vertices, s.faces, name, **options)
+                dt = time.perf_counter() - t0
+                rows.append(AccuracyRow(
+                    s.n_vertices, snr, est.method,
+                    relative_rms(est.gaussian, s.fields["gaussian_curvature_exact"], mask),
+                    relative_rms(est.mean, s.fields["mean_curvature_exact"], mask),
+                    dt,
+                ))
+                log.info("%d vertices, SNR %s, %s: K %.2f %%", s.n_vertices, snr, est.method,
+                         100 * rows[-1].gaussian_rel_rms)
+    return rows
+
+
+def format_markdown(rows: list[AccuracyRow]) -> str:
+    """The rows as a Markdown table (errors in per cent)."""
+    out = ["| vertices | SNR | estimator | K error % | H error % | time s |",
+           "| ---: | ---: | --- | ---: | ---: | ---: |"]
+    for r in rows:
+        snr = "clean" if r.snr_db is None else f"{r.snr_db:g} dB"
+        out.append(f"| {r.n_vertices:,} | {snr} | {r.method} | {100 * r.gaussian_rel_rms:.2f} "
+                   f"| {100 * r.mean_rel_rms:.2f} | {r.seconds:.1f} |")
+    return "\n".join(out)

@@ -1,0 +1,89 @@
+"""The ``lbcore`` command-line contract."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lbcore.cli import main
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "lbcore", *args], capture_output=True,
+                          text=True, timeout=600)
+
+
+def test_analyze_json_and_npz(tmp_path, capsys):
+    out = tmp_path / "a.npz"
+    assert main(["analyze", "--grid", "12", "--k", "20", "--snr", "90", "--json",
+                 "--out", str(out)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["n_vertices"] == 441 and report["k"] == 20
+    assert len(report["eigenvalues"]) == 20
+    assert set(report["timings_s"]) == {"mesh", "curvature", "operators", "eigensolve", "total"}
+    assert set(report["curvature_error"]) == {"gaussian_rel_rms", "mean_rel_rms"}
+    with np.load(out) as data:
+        for key, shape in [("vertices", (441, 3)), ("mass", (441,)), ("eigenvalues", (20,)),
+                           ("eigenvectors", (441, 20)), ("gaussian_curvature", (441,)),
+                           ("mean_curvature", (441,)), ("thickness", (441,)),
+                           ("gaussian_curvature_exact", (441,)),
+                           ("mean_curvature_exact", (441,))]:
+            assert data[key].shape == shape, key
+        assert data["faces"].shape[1] == 3
+        phi, b = data["eigenvectors"], data["mass"]
+        np.testing.assert_allclose(phi.T @ (b[:, None] * phi), np.eye(20), atol=1e-10)
+
+
+def test_summary_when_neither_out_nor_json(capsys):
+    assert main(["analyze", "--grid", "8", "--k", "10"]) == 0
+    text = capsys.readouterr().out
+    assert "197 vertices" in text and "k = 10" in text
+
+
+def test_paper_density_and_distance_between_moved_copies(tmp_path):
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    common = ["analyze", "--density", "5025", "--k", "40", "--snr", "90"]
+    assert run(*common, "--out", str(a)).returncode == 0
+    assert run(*common, "--rotate", "45,0,0", "--translate", "0.4,0,0",
+               "--out", str(b)).returncode == 0
+    for field in ("gaussian", "mean", "thickness"):
+        p = run("distance", str(a), str(b), "--field", field)
+        assert p.returncode == 0, p.stderr
+        result = json.loads(p.stdout)
+        assert result["field"] == field and result["n"] > 10
+        assert result["distance"] <= 1e-10
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["analyze", "--set", "foo=1"], "unknown parameter 'foo'"),
+        (["analyze", "--set", "qx=abc"], "'abc' is not a number"),
+        (["analyze", "--set", "qx=3"], "square root negative"),
+        (["analyze", "--density", "1000"], "density must be one of 5025, 20081, 45225"),
+        (["analyze", "--grid", "8", "--k", "197"], "k must be an integer from 1 to 196"),
+        (["analyze", "--k", "x"], "invalid int value"),
+        (["analyze", "--out", "/nonexistent/dir/a.npz"], "not a writable directory"),
+        (["distance", "/nonexistent.npz", "/nonexistent.npz"], "no such file"),
+        (["analyze", "--curvature", "magic"], "invalid choice"),
+    ],
+)
+def test_bad_input_is_one_line_and_status_2(args, words):
+    p = run(*args)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_distance_rejects_a_foreign_file(tmp_path):
+    junk = tmp_path / "junk.npz"
+    junk.write_text("not numpy")
+    p = run("distance", str(junk), str(junk))
+    assert p.returncode == 2 and "not an .npz file" in p.stderr
+    other = tmp_path / "other.npz"
+    np.savez(other, x=np.ones(3))
+    p = run("distance", str(other), str(other))
+    assert p.returncode == 2 and "missing" in p.stderr

@@ -1,0 +1,101 @@
+"""Estimators against the model's exact curvature, and their invariances."""
+
+import numpy as np
+import pytest
+
+from lbcore.curvature import (
+    auto_rings,
+    edge_curvature,
+    estimate_curvature,
+    estimate_noise,
+    jet_curvature,
+    relative_rms,
+)
+from lbcore.mesh import disk_mesh
+from lbcore.model import PRESETS, CorneaParams
+from lbcore.surface import euler_rotation, model_surface, moved, scaled
+
+
+def errors(surface, est):
+    m = surface.radius_mask(4.5)
+    f = surface.fields
+    return (relative_rms(est.gaussian, f["gaussian_curvature_exact"], m),
+            relative_rms(est.mean, f["mean_curvature_exact"], m))
+
+
+def test_sphere_is_exact_for_every_estimator():
+    # A spherical cap: every estimator should recover K = 1/R², H = 1/R.
+    xy, faces = disk_mesh(20, 3.0)
+    r = 8.0
+    z = r - np.sqrt(r * r - (xy**2).sum(axis=1))
+    v = np.column_stack([xy, z])
+    interior = np.hypot(*xy.T) < 2.5
+    for method in ("jet", "edge", "igl"):
+        e = estimate_curvature(v, faces, method)
+        np.testing.assert_allclose(e.mean[interior], 1 / r, rtol=2e-3, err_msg=method)
+        np.testing.assert_allclose(e.gaussian[interior], 1 / r**2, rtol=4e-3, err_msg=method)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "grid, snr, bound_k, bound_h",
+    [
+        (120, None, 0.015, 0.01),  # issue target: clean, 45,225 vertices, K <= 1.5 %
+        (120, 90.0, 0.04, 0.02),  # SNR 90 dB at 45,225: K <= 4 %
+        (120, 70.0, 0.08, 0.04),  # SNR 70 dB at its best density: K <= 8 %
+    ],
+)
+def test_default_estimator_meets_the_accuracy_targets(grid, snr, bound_k, bound_h):
+    s = model_surface(PRESETS["A"], grid, snr, seed=0)
+    ek, eh = errors(s, estimate_curvature(s.vertices, s.faces))
+    assert ek <= bound_k and eh <= bound_h
+
+
+def test_paper_estimator_golden_values():
+    s = model_surface(PRESETS["A"], 80, None)
+    ek, eh = errors(s, edge_curvature(s.vertices, s.faces))
+    assert ek == pytest.approx(0.0091, abs=0.001)
+    assert eh == pytest.approx(0.0016, abs=0.0003)
+
+
+def test_sign_convention_on_the_cornea():
+    s = model_surface(CorneaParams(h0=0.0), 20, None)
+    inside = s.radius_mask(4.5)  # the 1-ring fits are one-sided on the rim
+    for method in ("jet", "edge", "igl"):
+        e = estimate_curvature(s.vertices, s.faces, method)
+        assert np.all(e.gaussian[inside] > 0) and np.all(e.mean[inside] > 0), method
+
+
+def test_noise_estimate_and_ring_choice():
+    p = PRESETS["A"]
+    clean = model_surface(p, 80, None)
+    noisy = model_surface(p, 80, 70.0, seed=5)
+    assert estimate_noise(clean.vertices, clean.faces) < 1e-7
+    assert estimate_noise(noisy.vertices, noisy.faces) == pytest.approx(10**-3.5, rel=0.15)
+    assert auto_rings(clean.vertices, clean.faces) == 2
+    assert auto_rings(noisy.vertices, noisy.faces) == 7
+
+
+@pytest.mark.parametrize("method", ["jet", "edge"])
+def test_invariant_to_rigid_motion_and_equivariant_to_scaling(method):
+    s = model_surface(PRESETS["A"], 30, 80.0, seed=2)
+    m = moved(s, euler_rotation(30, 45, -60), np.array([0.4, -1.0, 3.0]))
+    c = scaled(s, 1.7)
+    e0 = estimate_curvature(s.vertices, s.faces, method)
+    e1 = estimate_curvature(m.vertices, m.faces, method)
+    e2 = estimate_curvature(c.vertices, c.faces, method)
+    np.testing.assert_allclose(e1.gaussian, e0.gaussian, rtol=1e-8, atol=1e-11)
+    np.testing.assert_allclose(e1.mean, e0.mean, rtol=1e-8, atol=1e-11)
+    np.testing.assert_allclose(e2.gaussian, e0.gaussian / 1.7**2, rtol=1e-8, atol=1e-11)
+    np.testing.assert_allclose(e2.mean, e0.mean / 1.7, rtol=1e-8, atol=1e-11)
+
+
+def test_jet_options_and_errors():
+    s = model_surface(PRESETS["A"], 10, None)
+    assert jet_curvature(s.vertices, s.faces, rings=3, degree=2).method == "jet(rings=3, degree=2)"
+    with pytest.raises(ValueError, match="degree must be 2 to 5"):
+        jet_curvature(s.vertices, s.faces, rings=2, degree=7)
+    with pytest.raises(ValueError, match="unknown curvature method 'best'"):
+        estimate_curvature(s.vertices, s.faces, "best")
+    with pytest.raises(ValueError, match="bad option"):
+        estimate_curvature(s.vertices, s.faces, "edge", rings=3)
