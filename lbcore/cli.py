@@ -12,6 +12,7 @@ import math
 import os
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from .analysis import FIELDS, Settings, analyze, load_npz
@@ -110,6 +111,20 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("b", help="second .npz")
     d.add_argument("--field", default="gaussian", choices=sorted(FIELDS))
     d.add_argument("--n", type=int, help="shape-DNA length (default: all both support)")
+    g = sub.add_parser("figure", help="reproduce a figure of the paper (PNG + CSV/JSON)")
+    g.add_argument("which", choices=["1", "2", "3", "4", "5", "6", "all"])
+    g.add_argument("--out", required=True, help="folder to write into")
+    gd = g.add_mutually_exclusive_group()
+    gd.add_argument("--density", type=int, help=f"vertices: {', '.join(map(str, DENSITIES))}")
+    gd.add_argument("--grid", type=int, help="lattice steps across the radius")
+    g.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
+    g.add_argument("--set", dest="sets", action="append", type=_assignment, default=[],
+                   metavar="NAME=VALUE", help="change the reference surface")
+    g.add_argument("--snr", type=_number, help="noise of the reference surface, dB "
+                   "(default: the paper's, 90 dB; 80 dB for Fig. 3)")
+    g.add_argument("--steps", type=int, default=100, help="samples of the Fig. 4 deformation")
+    g.add_argument("--seed", type=int, default=0)
+
     t = sub.add_parser("curvature-table",
                        help="accuracy of every curvature estimator on test A (README table)")
     t.add_argument("--grids", default="40,80,120", help="lattice sizes (default: the paper's)")
@@ -128,6 +143,34 @@ def _curvature_table(args: argparse.Namespace) -> int:
         raise UsageError("--grids takes integers and --snrs numbers or 'clean', "
                          "comma-separated") from None
     print(format_markdown(curvature_table(grids, snrs, seed=args.seed)))
+    return 0
+
+
+def _figure(args: argparse.Namespace) -> int:
+    from .figures import FigureOptions, make_figures
+
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.steps < 2:
+        raise UsageError(f"--steps must be >= 2, got {args.steps}")
+    params = PRESETS["A"].with_values(**dict(args.sets)) if args.sets else PRESETS["A"]
+    grid = (grid_for_density(args.density) if args.density is not None
+            else args.grid if args.grid is not None else 80)
+    options = FigureOptions(grid=grid, params=params, seed=args.seed, jobs=args.jobs,
+                            fig4_steps=args.steps)
+    if args.snr is not None:
+        options = replace(options, snr_db=args.snr, snr_fig3=args.snr)
+    if args.grid is not None or args.density is not None:
+        # a chosen density also shrinks Fig. 2's sweep and Fig. 3's largest k to fit
+        grids = tuple(sorted({max(4, grid // 2), grid, grid + grid // 2}))
+        from .mesh import disk_mesh
+
+        n = len(disk_mesh(grid)[0])
+        ks = tuple(k for k in options.fig3_k if k < n) or (min(5, n - 1),)
+        options = replace(options, grids=grids if grid != 80 else options.grids, fig3_k=ks,
+                          fig4_k=min(options.fig4_k, n - 1))
+    for path in make_figures(args.which, args.out, options):
+        print(path)
     return 0
 
 
@@ -220,7 +263,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
-        commands = {"analyze": _analyze, "distance": _distance,
+        commands = {"analyze": _analyze, "distance": _distance, "figure": _figure,
                     "curvature-table": _curvature_table}
         return commands[args.command](args)
     except (ValueError, UsageError) as exc:

@@ -1,0 +1,90 @@
+"""Each figure command on a small mesh: files written, numbers checked, pictures not blank."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from lbcore.cli import main
+from lbcore.figures import FigureOptions, make_figures
+
+
+def read_csv(path):
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def not_blank(path):
+    img = np.asarray(Image.open(path).convert("RGB")).astype(float)
+    assert img.shape[0] > 200 and img.shape[1] > 200
+    # a real picture: many distinct colours and a spread of brightness
+    assert img.std() > 10
+    assert len(np.unique(img.reshape(-1, 3)[::7], axis=0)) > 200
+
+
+@pytest.fixture(scope="module")
+def small():
+    return FigureOptions(grid=12, grids=(8, 12), fig3_k=(5, 20, 60, 200), fig4_steps=8,
+                         fig4_k=40)
+
+
+def test_figure_1_and_6(tmp_path, small):
+    paths = make_figures("1", tmp_path, small) + make_figures("6", tmp_path, small)
+    for p in paths:
+        assert p.exists()
+    not_blank(tmp_path / "fig1.png")
+    not_blank(tmp_path / "fig6.png")
+    d = json.loads((tmp_path / "fig6.json").read_text())["distances"]
+    for pair in ("A-B", "A-C"):
+        for field in ("gaussian", "mean", "thickness"):
+            assert d[pair][field] <= 1e-10
+
+
+def test_figure_2_table(tmp_path, small):
+    make_figures("2", tmp_path, small)
+    for name in ("fig2.png", "fig2_error.png", "fig2_jet.png", "fig2_jet_error.png"):
+        not_blank(tmp_path / name)
+    rows = read_csv(tmp_path / "fig2_table.csv")
+    assert len(rows) == 2 * 4 * 3  # densities x noise levels x estimators
+    info = json.loads((tmp_path / "fig2.json").read_text())
+    assert set(info["best_density"]) == {"jet", "edge", "igl"}
+    clean = [r for r in rows if r["snr_db"] == "clean" and r["estimator"] == "edge"]
+    assert float(clean[1]["gaussian_rel_rms"]) < float(clean[0]["gaussian_rel_rms"])
+
+
+def test_figure_3_error_falls_with_k(tmp_path, small):
+    make_figures("3", tmp_path, small)
+    not_blank(tmp_path / "fig3.png")
+    rows = json.loads((tmp_path / "fig3.json").read_text())["rows"]
+    rms = [r["rms_um"] for r in rows]
+    assert all(b < a for a, b in zip(rms, rms[1:], strict=False))
+    assert rows[-1]["bump_fraction"] > rows[0]["bump_fraction"]
+
+
+def test_figure_4_starts_at_zero_and_is_smooth(tmp_path, small):
+    make_figures("4", tmp_path, small)
+    not_blank(tmp_path / "fig4.png")
+    rows = read_csv(tmp_path / "fig4.csv")
+    assert len(rows) == 8
+    for field in ("gaussian", "mean", "thickness"):
+        d = np.array([float(r[field]) for r in rows])
+        assert d[0] == 0.0
+        step = np.abs(np.diff(d))
+        assert step.max() < 0.5 * d.max() + 1e-12
+
+
+def test_figure_5_and_cli(tmp_path, capsys):
+    assert main(["figure", "5", "--out", str(tmp_path), "--grid", "10"]) == 0
+    printed = capsys.readouterr().out.split()
+    assert str(tmp_path / "fig5.png") in printed
+    not_blank(tmp_path / "fig5.png")
+    stages = json.loads((tmp_path / "fig5.json").read_text())
+    assert [s["h0"] for s in stages] == [0.264, 0.332, 0.4]
+
+
+def test_figure_bad_input(tmp_path, capsys):
+    assert main(["figure", "1", "--out", "/proc/nope/x", "--grid", "8"]) == 2
+    assert "cannot create" in capsys.readouterr().err
+    assert main(["figure", "4", "--out", str(tmp_path), "--steps", "1"]) == 2
