@@ -406,7 +406,7 @@ def figure_5(out: Path, opt: FigureOptions) -> list[Path]:
     for label, (h0, sig, s, _) in zip("ABC", results, strict=True):
         panels.append(Panel(s.vertices, s.faces, s.vertices[:, 2],
                             f"{label}) h0 = {h0}, σ = {sig}: elevation", "z (mm)"))
-    for label, (h0, sig, s, e) in zip("ABC", results, strict=True):
+    for label, (_, _, s, e) in zip("ABC", results, strict=True):
         panels.append(Panel(s.vertices, s.faces, e.gaussian,
                             f"{label}) Gaussian curvature", "K (1/mm²)", clim))
     png = save_page(panels, out / "fig5.png", 3, "Fig. 5 — three stages of the deformation")
