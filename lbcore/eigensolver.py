@@ -21,14 +21,15 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .block_lanczos import block_lanczos
 from .operators import Operators
 
 __all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis", "CholeskyFactor"]
 
 log = logging.getLogger(__name__)
 
-SOLVERS = ("arpack", "dense")
-DEFAULT_SOLVER = "arpack"
+SOLVERS = ("block", "arpack", "dense")
+DEFAULT_SOLVER = "block"
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,19 @@ def _arpack(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndar
     return vals, dinv[:, None] * y
 
 
+def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    sigma = -1.0 / m.sum()
+    root = np.sqrt(m)[:, None]
+    factor = CholeskyFactor(c - sigma * sp.diags(m))
+
+    def apply(y: np.ndarray) -> np.ndarray:
+        return root * factor.solve(root * y)
+
+    theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed)
+    log.debug("block Lanczos: %d solves for %d pairs", solves, k)
+    return sigma + 1.0 / theta, y / root
+
+
 def _dense(c: sp.csc_matrix, m: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     vals, vecs = sla.eigh(c.toarray(), np.diag(m), subset_by_index=[0, k - 1])
     return vals, vecs
@@ -164,8 +178,10 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         )
     if solver not in SOLVERS:
         raise ValueError(f"unknown eigensolver {solver!r}; allowed: {', '.join(SOLVERS)}")
-    if solver == "dense":
+    if solver == "dense" or (solver == "block" and n <= 1500):
         vals, vecs = _dense(c, m, int(k))
+    elif solver == "block":
+        vals, vecs = _block(c, m, int(k), seed)
     else:
         vals, vecs = _arpack(c, m, int(k), seed)
     order = np.argsort(vals)

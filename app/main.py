@@ -1,0 +1,118 @@
+"""``lbviewer``: open the window, or write a screenshot of it and exit."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["main"]
+
+log = logging.getLogger(__name__)
+
+
+def _parser() -> argparse.ArgumentParser:
+    from lbcore.mesh import DENSITIES
+
+    from .state import VIEWER_PRESETS
+
+    p = argparse.ArgumentParser(prog="lbviewer",
+                                description="Laplace-Beltrami shape analysis of the cornea")
+    p.add_argument("--screenshot", metavar="PATH",
+                   help="write a PNG of the whole window once computed, then exit")
+    p.add_argument("--preset", default="A", choices=list(VIEWER_PRESETS), metavar="NAME",
+                   help=f"one of: {', '.join(VIEWER_PRESETS)}")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
+    p.add_argument("--density", type=int, choices=list(DENSITIES), help="vertices")
+    p.add_argument("--snr", type=float, help="noise in dB (default 90)")
+    p.add_argument("--no-noise", action="store_true")
+    p.add_argument("--k", type=int, help="eigenvectors in the reconstruction (default 100)")
+    p.add_argument("--session", metavar="FILE", help="open a saved session")
+    return p
+
+
+def _initial_state(args: argparse.Namespace):
+    from dataclasses import replace
+
+    from lbcore.cli import _assignment
+    from lbcore.mesh import grid_for_density
+
+    from .state import VIEWER_PRESETS, ViewerState
+
+    st = replace(ViewerState(), **VIEWER_PRESETS[args.preset])
+    values = {}
+    for text in args.sets:
+        try:
+            name, value = _assignment(text)
+        except argparse.ArgumentTypeError as exc:
+            raise ValueError(str(exc)) from None
+        values[name] = value
+    if values:
+        st = st.with_params(**values)
+    if args.density is not None:
+        st = replace(st, grid=grid_for_density(args.density))
+    if args.snr is not None:
+        st = replace(st, snr_db=args.snr, noise=True)
+    if args.no_noise:
+        st = replace(st, noise=False)
+    if args.k is not None:
+        st = replace(st, k=args.k)
+    st.validate()
+    return st
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the viewer; returns the exit status."""
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        state = _initial_state(args)
+    except ValueError as exc:
+        print(f"lbviewer: error: {exc}", file=sys.stderr)
+        return 2
+    if args.screenshot:
+        target = Path(args.screenshot).expanduser()
+        if not target.parent.is_dir() or not os.access(target.parent, os.W_OK):
+            print(f"lbviewer: error: cannot write {target}: {target.parent} is not a "
+                  "writable directory", file=sys.stderr)
+            return 2
+
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from .window import MainWindow
+
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    window = MainWindow(state)
+    if args.session:
+        try:
+            window.load_session(args.session)
+        except ValueError as exc:
+            print(f"lbviewer: error: {exc}", file=sys.stderr)
+            return 2
+    window.show()
+    status = {"code": 0}
+    if args.screenshot:
+        def shoot() -> None:
+            try:
+                window.save_window_png(target)
+                print(target)
+            except ValueError as exc:
+                print(f"lbviewer: error: {exc}", file=sys.stderr)
+                status["code"] = 1
+            window.close()
+
+        window.computed.connect(lambda: QTimer.singleShot(300, shoot))
+        window.runner.failed.connect(lambda text: (print(f"lbviewer: error: {text}",
+                                                         file=sys.stderr),
+                                                   status.__setitem__("code", 1),
+                                                   window.close()))
+    app.exec()
+    return status["code"]
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,117 @@
+"""The four 3-D views: mesh, Gaussian curvature, mean curvature/thickness, reconstruction.
+
+Each view owns one ``QtInteractor`` and one actor, built once; later updates
+replace the points and scalars in place. The actor is rebuilt only when the
+topology changes (a new mesh density). The views share one camera.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
+from pyvistaqt import QtInteractor
+
+__all__ = ["SurfaceView", "robust_range"]
+
+
+def robust_range(values: np.ndarray, symmetric: bool = False) -> tuple[float, float]:
+    """A colour range that ignores the 0.5 % extremes (rim outliers), never empty."""
+    lo, hi = (float(v) for v in np.percentile(values, [0.5, 99.5]))
+    if symmetric:
+        m = max(abs(lo), abs(hi))
+        lo, hi = -m, m
+    if not hi > lo:
+        hi = lo + 1e-12 if lo == 0 else lo + abs(lo) * 1e-6
+    return lo, hi
+
+
+class SurfaceView(QWidget):
+    """A titled 3-D view of one scalar field on the mesh.
+
+    Signals
+    -------
+    picked(int) : the index of a vertex the user picked (key P over the view).
+    """
+
+    picked = Signal(int)
+
+    def __init__(self, title: str, label: str, cmap: str = "viridis",
+                 parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.title = QLabel(title)
+        self.title.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.title.setStyleSheet("font-weight: bold;")
+        self.plotter = QtInteractor(self, auto_update=False)
+        self.plotter.set_background("white")
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(2, 2, 2, 2)
+        layout.addWidget(self.title)
+        layout.addWidget(self.plotter.interactor, 1)
+        self.label = label
+        self.cmap = cmap
+        self.mesh: pv.PolyData | None = None
+        self.clim: tuple[float, float] | None = None
+        self.actor = None
+        self.plotter.enable_point_picking(self._on_pick, show_message=False, show_point=False,
+                                          use_picker=True, pickable_window=False)
+
+    def _on_pick(self, *args) -> None:
+        if self.mesh is None:
+            return
+        point = args[0] if args else None
+        if point is None:
+            return
+        idx = int(self.mesh.find_closest_point(np.asarray(point, float)))
+        self.picked.emit(idx)
+
+    def set_title(self, text: str, label: str | None = None) -> None:
+        """Change the view's title and, optionally, its colour-bar label."""
+        self.title.setText(text)
+        if label is not None and label != self.label:
+            self.label = label
+            if self.mesh is not None:
+                self._build()
+
+    def show_surface(self, vertices: np.ndarray, faces: np.ndarray,
+                     scalars: np.ndarray | None, clim: tuple[float, float] | None) -> None:
+        """Show new points/scalars; the actor is rebuilt only for a new topology."""
+        topology_changed = (self.mesh is None or self.mesh.n_points != len(vertices)
+                            or self.mesh.n_cells != len(faces))
+        if topology_changed:
+            self.mesh = pv.PolyData.from_regular_faces(np.asarray(vertices, float),
+                                                       np.asarray(faces, np.int64))
+            self.mesh["field"] = (np.zeros(len(vertices)) if scalars is None
+                                  else np.asarray(scalars, float))
+            self.clim = clim
+            self._build()
+        else:
+            self.mesh.points = np.asarray(vertices, float)
+            if scalars is not None:
+                self.mesh["field"] = np.asarray(scalars, float)
+            if clim is not None and clim != self.clim:
+                self.clim = clim
+                self.actor.mapper.scalar_range = clim
+        self.plotter.render()
+
+    def _build(self) -> None:
+        self.plotter.remove_actor("surface", render=False)
+        self.plotter.remove_scalar_bar() if self.plotter.scalar_bars else None
+        self.actor = self.plotter.add_mesh(
+            self.mesh, scalars="field", cmap=self.cmap, clim=self.clim, name="surface",
+            smooth_shading=True, reset_camera=False, show_scalar_bar=True,
+            scalar_bar_args={"title": self.label, "color": "black", "vertical": True,
+                             "position_x": 0.86, "position_y": 0.1, "width": 0.06,
+                             "height": 0.75, "fmt": "%.3g", "title_font_size": 13,
+                             "label_font_size": 12, "n_labels": 5},
+        )
+
+    def image(self, scale: int = 1, transparent: bool = False) -> np.ndarray:
+        """A screenshot of the view, shape (h, w, 3 or 4), uint8."""
+        return self.plotter.screenshot(None, transparent_background=transparent,
+                                       return_img=True, scale=scale)
+
+    def close_view(self) -> None:
+        """Close the render window (stops its timers)."""
+        self.plotter.close()

@@ -1,0 +1,536 @@
+"""The main window: wires the controls, the worker, the views and the spectrum together.
+
+Only the GUI thread touches VTK. A geometry change (any model, noise, mesh or
+estimator setting) is debounced and sent to the worker; a change of k or of the
+spectrum field is handled here at once, from the eigenbasis already computed.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+from PySide6.QtCore import QPoint, Qt, QTimer, Signal
+from PySide6.QtGui import QAction, QImage, QKeySequence, QPainter
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDialog,
+    QDialogButtonBox,
+    QFileDialog,
+    QFormLayout,
+    QGridLayout,
+    QLabel,
+    QMainWindow,
+    QMessageBox,
+    QScrollArea,
+    QSpinBox,
+    QSplitter,
+    QWidget,
+)
+from superqt.utils import qdebounced
+
+from lbcore.spectral import dna_distance, project, reconstruct, shape_dna
+
+from .controls import FIELD_NAMES, ControlPanel
+from .spectrum import SpectrumPanel
+from .state import VIEWER_PRESETS, ViewerState, load_session, save_session
+from .views import SurfaceView, robust_range
+from .worker import Runner
+
+__all__ = ["MainWindow"]
+
+log = logging.getLogger(__name__)
+
+FIELD_UNITS = {"gaussian": "K (1/mm²)", "mean": "H (1/mm)", "thickness": "t (mm)"}
+
+
+class ExportDialog(QDialog):
+    """Asks what to export: the active view or all views, scale, transparency."""
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.setWindowTitle("Export PNG")
+        form = QFormLayout(self)
+        self.what = QComboBox()
+        self.what.addItems(["all views (composite)", "active view"])
+        self.scale = QSpinBox()
+        self.scale.setRange(1, 4)
+        self.scale.setSuffix("×")
+        self.transparent = QCheckBox("transparent background")
+        form.addRow("export", self.what)
+        form.addRow("scale", self.scale)
+        form.addRow(self.transparent)
+        buttons = QDialogButtonBox(QDialogButtonBox.StandardButton.Ok
+                                   | QDialogButtonBox.StandardButton.Cancel)
+        buttons.accepted.connect(self.accept)
+        buttons.rejected.connect(self.reject)
+        form.addRow(buttons)
+
+
+class MainWindow(QMainWindow):
+    """The lbviewer window.
+
+    Parameters
+    ----------
+    state : ViewerState, optional
+        What to show first (test A, 20,081 vertices, SNR 90 dB, k = 100).
+    sync : bool
+        Run the engine on the GUI thread (tests only).
+
+    Signals
+    -------
+    computed() : the latest request has been fully computed and shown.
+    """
+
+    computed = Signal()
+
+    def __init__(self, state: ViewerState | None = None, sync: bool = False) -> None:
+        super().__init__()
+        self.setWindowTitle("lbviewer — Laplace–Beltrami shape analysis of the cornea")
+        self.resize(1600, 1000)
+        self.base = state or ViewerState()
+        self.shown: ViewerState | None = None  # the state of what is on screen
+        self.surface = None
+        self.curvature = None
+        self.operators = None
+        self.eigenbasis = None
+        self._coords = None  # Φᵀ B V, reused by every k
+        self.reference: dict[str, np.ndarray] | None = None
+        self.top_view = False
+        self.lock_ranges = False
+        self.active_view = 0
+        self.eigensolves = 0
+
+        self.controls = ControlPanel()
+        self.controls.set_state(self.base)
+        scroll = QScrollArea()
+        scroll.setWidget(self.controls)
+        scroll.setWidgetResizable(True)
+        scroll.setMinimumWidth(360)
+
+        self.views = [
+            SurfaceView("(a) mesh: elevation", "z (mm)", "viridis"),
+            SurfaceView("(b) Gaussian curvature", FIELD_UNITS["gaussian"], "viridis"),
+            SurfaceView("(c) mean curvature", FIELD_UNITS["mean"], "plasma"),
+            SurfaceView("(d) reconstruction", "distance to original (µm)", "inferno"),
+        ]
+        grid = QWidget()
+        gl = QGridLayout(grid)
+        gl.setContentsMargins(0, 0, 0, 0)
+        for i, v in enumerate(self.views):
+            gl.addWidget(v, i // 2, i % 2)
+            v.picked.connect(self._picked)
+        self._link_cameras()
+        self.spectrum = SpectrumPanel()
+        right = QSplitter(Qt.Orientation.Vertical)
+        right.addWidget(grid)
+        right.addWidget(self.spectrum)
+        right.setSizes([760, 240])
+        split = QSplitter(Qt.Orientation.Horizontal)
+        split.addWidget(scroll)
+        split.addWidget(right)
+        split.setSizes([380, 1220])
+        self.setCentralWidget(split)
+        self.info = QLabel("")
+        self.statusBar().addPermanentWidget(self.info)
+
+        self.runner = Runner(sync=sync, parent=self)
+        self.runner.stage.connect(self._stage)
+        self.runner.result.connect(self._result)
+        self.runner.failed.connect(self._failed)
+        self.controls.geometry_changed.connect(self._geometry_changed)
+        self.controls.view_changed.connect(self._view_changed)
+        self.controls.reset.clicked.connect(self.reset_to_preset)
+        self.spectrum.pin_requested.connect(self.pin_reference)
+        self.spectrum.unpin.clicked.connect(self.clear_reference)
+        self._debounced_request = qdebounced(self.request, timeout=150)
+        self._build_menus()
+        self._sync = sync
+        self.pending: ViewerState | None = None
+        QTimer.singleShot(0, self.request)
+
+    # -- menus ------------------------------------------------------------------------
+    def _build_menus(self) -> None:
+        file = self.menuBar().addMenu("&File")
+        export = QAction("&Export PNG…", self)
+        export.setShortcut(QKeySequence("Ctrl+E"))
+        export.triggered.connect(self._export_dialog)
+        save = QAction("&Save session…", self)
+        save.setShortcut(QKeySequence.StandardKey.Save)
+        save.triggered.connect(self._save_dialog)
+        load = QAction("&Open session…", self)
+        load.setShortcut(QKeySequence.StandardKey.Open)
+        load.triggered.connect(self._load_dialog)
+        quit_ = QAction("&Quit", self)
+        quit_.setShortcut(QKeySequence.StandardKey.Quit)
+        quit_.triggered.connect(self.close)
+        for a in (export, save, load, quit_):
+            file.addAction(a)
+        view = self.menuBar().addMenu("&View")
+        self.top_action = QAction("&Top view (map)", self, checkable=True)
+        self.top_action.setShortcut(QKeySequence("T"))
+        self.top_action.toggled.connect(self.set_top_view)
+        reset = QAction("&Reset camera", self)
+        reset.setShortcut(QKeySequence("R"))
+        reset.triggered.connect(self.reset_camera)
+        self.lock_action = QAction("&Lock colour ranges", self, checkable=True)
+        self.lock_action.toggled.connect(self._lock_toggled)
+        for a in (self.top_action, reset, self.lock_action):
+            view.addAction(a)
+        presets = self.menuBar().addMenu("&Presets")
+        for name in VIEWER_PRESETS:
+            act = QAction(name, self)
+            act.triggered.connect(lambda _=False, n=name: self.apply_preset(n))
+            presets.addAction(act)
+
+    # -- cameras ----------------------------------------------------------------------
+    def _link_cameras(self) -> None:
+        first = self.views[0].plotter
+        for v in self.views[1:]:
+            v.plotter.camera = first.camera
+        for i, v in enumerate(self.views):
+            v.plotter.iren.add_observer("InteractionEvent",
+                                        lambda *_, i=i: self._camera_moved(i))
+
+    def _camera_moved(self, source: int) -> None:
+        self.active_view = source
+        for j, v in enumerate(self.views):
+            if j != source:
+                v.plotter.render()
+
+    def reset_camera(self) -> None:
+        """Frame the surface again, in the current 3-D or top view."""
+        p = self.views[0].plotter
+        if self.top_view:
+            p.view_xy()
+            p.enable_parallel_projection()
+        else:
+            p.disable_parallel_projection()
+            p.view_vector((1.0, -1.6, 1.5), viewup=(0, 0, 1))
+        p.reset_camera()
+        p.camera.zoom(1.35)
+        for v in self.views:
+            v.plotter.render()
+
+    def set_top_view(self, on: bool) -> None:
+        """Switch between a 3-D view and a map seen from +z."""
+        self.top_view = bool(on)
+        self.reset_camera()
+
+    def _lock_toggled(self, on: bool) -> None:
+        self.lock_ranges = bool(on)
+        if not on:
+            self._show_fields()
+            self._show_reconstruction()
+
+    # -- requests ---------------------------------------------------------------------
+    def _geometry_changed(self) -> None:
+        if self._sync:
+            self.request()
+        else:
+            self._debounced_request()
+
+    def current_state(self) -> ViewerState:
+        """The state the controls show (raises ``ValueError`` if it is invalid)."""
+        return self.controls.state(self.base)
+
+    def request(self) -> None:
+        """Send the controls' state to the worker, or show why it is invalid."""
+        try:
+            st = self.current_state()
+        except ValueError as exc:
+            self.controls.show_error(str(exc))
+            self.statusBar().showMessage(f"invalid: {exc} — showing the last valid result")
+            return
+        self.controls.show_error("")
+        if (self.shown is not None and st.geometry_key() == self.shown.geometry_key()
+                and st.kmax == self.shown.kmax and self.eigenbasis is not None):
+            self.shown = st
+            self._view_changed()
+            return
+        self.pending = st
+        self.runner.submit(st)
+
+    def _stage(self, text: str) -> None:
+        self.statusBar().showMessage(f"computing: {text}…")
+
+    def _failed(self, text: str) -> None:
+        self.controls.show_error(text)
+        self.statusBar().showMessage(f"failed: {text} — showing the last valid result")
+
+    def _result(self, kind: str, payload: object) -> None:
+        if kind == "surface":
+            self.surface = payload
+            self.curvature = None
+            self.views[0].show_surface(self.surface.vertices, self.surface.faces,
+                                       self.surface.vertices[:, 2],
+                                       robust_range(self.surface.vertices[:, 2]))
+            if self.shown is None:
+                self.reset_camera()
+        elif kind == "curvature":
+            self.curvature = payload
+            self.shown = self.pending
+            self._show_fields()
+        elif kind == "eigen":
+            self.operators, self.eigenbasis = payload
+            self.eigensolves += 1
+            self._coords = project(self.eigenbasis.vectors, self.operators.mass,
+                                   self.surface.vertices)
+            self._show_reconstruction()
+            self._show_spectrum()
+        elif kind == "done":
+            self.statusBar().showMessage(
+                f"ready: {self.surface.n_vertices:,} vertices, {self.eigenbasis.k} modes, "
+                f"{self.curvature.method}, {payload:.1f} s")
+            self.computed.emit()
+
+    # -- showing ----------------------------------------------------------------------
+    def field_values(self, name: str) -> np.ndarray:
+        """A per-vertex field of the surface on screen."""
+        if name == "gaussian":
+            return self.curvature.gaussian
+        if name == "mean":
+            return self.curvature.mean
+        return self.surface.fields["thickness"]
+
+    def _range(self, view: SurfaceView, values: np.ndarray, symmetric: bool = False):
+        if self.lock_ranges and view.clim is not None:
+            return view.clim
+        return robust_range(values, symmetric)
+
+    def _show_fields(self) -> None:
+        if self.surface is None or self.curvature is None:
+            return
+        v, f = self.surface.vertices, self.surface.faces
+        k = self.curvature.gaussian
+        self.views[1].show_surface(v, f, k, self._range(self.views[1], k))
+        name = self.shown.field if self.shown else "mean"
+        name = "mean" if name == "gaussian" else name
+        label = FIELD_UNITS[name]
+        self.views[2].set_title(f"(c) {FIELD_NAMES[name]}", label)
+        values = self.field_values(name)
+        self.views[2].show_surface(v, f, values, self._range(self.views[2], values))
+
+    def _show_reconstruction(self) -> None:
+        if self.eigenbasis is None or self._coords is None:
+            return
+        k = min(self.shown.k, self.eigenbasis.k)
+        rec = reconstruct(self.eigenbasis.vectors, self._coords, k)
+        dist = np.linalg.norm(rec - self.surface.vertices, axis=1) * 1000.0
+        view = self.views[3]
+        view.set_title(f"(d) reconstruction, k = {k}: RMS {np.sqrt(np.mean(dist**2)):.1f} µm")
+        clim = view.clim if (self.lock_ranges and view.clim) else (0.0, max(
+            float(np.percentile(dist, 99.5)), 1e-3))
+        view.show_surface(rec, self.surface.faces, dist, clim)
+
+    def _show_spectrum(self) -> None:
+        if self.eigenbasis is None or self.shown is None:
+            return
+        name = self.shown.field
+        coef = project(self.eigenbasis.vectors, self.operators.mass, self.field_values(name))
+        self.spectrum.show_spectrum(self.eigenbasis.values, coef, self.shown.k,
+                                    FIELD_NAMES[name])
+        self._show_distance()
+
+    def _show_distance(self) -> None:
+        if self.reference is None or self.eigenbasis is None:
+            return
+        name = self.shown.field
+        try:
+            mine = self._dna(name)
+            ref = self.reference[name]
+            n = min(len(mine), len(ref))
+            d = dna_distance(mine[:n], ref[:n])
+            self.spectrum.show_distance(
+                f"shape-DNA distance to the pinned surface ({FIELD_NAMES[name]}, n = {n}): "
+                f"{d:.3e}")
+        except ValueError as exc:
+            self.spectrum.show_distance(f"shape-DNA distance: {exc}")
+
+    def _dna(self, name: str) -> np.ndarray:
+        coef = project(self.eigenbasis.vectors, self.operators.mass, self.field_values(name))
+        return shape_dna(self.eigenbasis.values, coef)
+
+    def _view_changed(self) -> None:
+        try:
+            st = self.current_state()
+        except ValueError as exc:
+            self.controls.show_error(str(exc))
+            return
+        if self.shown is None:
+            return
+        field_changed = st.field != self.shown.field
+        self.shown = replace(self.shown, k=st.k, field=st.field)
+        if field_changed:
+            self._show_fields()
+            self._show_spectrum()
+        else:
+            self.spectrum.move_marker(self.shown.k)
+        self._show_reconstruction()
+
+    # -- reference, picking, presets --------------------------------------------------
+    def pin_reference(self) -> None:
+        """Keep the current surface's shape-DNAs as the reference for distances."""
+        if self.eigenbasis is None:
+            return
+        self.reference = {name: self._dna(name) for name in FIELD_NAMES}
+        self._show_distance()
+
+    def clear_reference(self) -> None:
+        """Forget the pinned reference."""
+        self.reference = None
+        self.spectrum.show_distance("shape-DNA distance: pin a reference")
+
+    def _picked(self, idx: int) -> None:
+        if self.surface is None or self.curvature is None:
+            return
+        p = self.surface.vertices[idx]
+        self.info.setText(
+            f"vertex {idx}: ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.4f}) mm   "
+            f"K = {self.curvature.gaussian[idx]:.4g} 1/mm²   "
+            f"H = {self.curvature.mean[idx]:.4g} 1/mm   "
+            f"t = {self.surface.fields['thickness'][idx]:.4f} mm")
+
+    def apply_preset(self, name: str) -> None:
+        """Load one of :data:`VIEWER_PRESETS` (keeps mesh, noise and k settings)."""
+        preset = VIEWER_PRESETS[name]
+        st = self.shown or self.base
+        self.base = replace(st, rotate=(0.0, 0.0, 0.0), translate=(0.0, 0.0, 0.0), scale=1.0,
+                            **preset)
+        self.controls.set_state(self.base)
+        idx = self.controls.preset.findText(name)
+        self.controls.preset.setCurrentIndex(idx)
+        self.request()
+
+    def reset_to_preset(self) -> None:
+        """Put the model parameters back to the chosen preset's."""
+        self.apply_preset(self.controls.preset.currentText())
+
+    # -- sessions and export ----------------------------------------------------------
+    def view_settings(self) -> dict:
+        """The view part of a session."""
+        cam = self.views[0].plotter.camera
+        return {"top_view": self.top_view, "lock_ranges": self.lock_ranges,
+                "camera": {"position": list(cam.position), "focal_point": list(cam.focal_point),
+                           "view_up": list(cam.up)}}
+
+    def save_session(self, path: str | Path) -> None:
+        """Write the session (raises ``ValueError`` with a message if it cannot)."""
+        try:
+            save_session(path, self.current_state(), self.view_settings())
+        except OSError as exc:
+            raise ValueError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+    def load_session(self, path: str | Path) -> None:
+        """Read a session; a bad file raises ``ValueError`` and changes nothing."""
+        state, view = load_session(path)
+        self.base = state
+        self.controls.set_state(state)
+        self.top_action.setChecked(bool(view.get("top_view", False)))
+        self.lock_action.setChecked(bool(view.get("lock_ranges", False)))
+        cam = view.get("camera")
+        if isinstance(cam, dict):
+            try:
+                c = self.views[0].plotter.camera
+                c.position = tuple(float(x) for x in cam["position"])
+                c.focal_point = tuple(float(x) for x in cam["focal_point"])
+                c.up = tuple(float(x) for x in cam["view_up"])
+            except (KeyError, TypeError, ValueError):
+                pass
+        self.request()
+
+    def _ask(self, fn, path: str) -> None:
+        try:
+            fn(path)
+        except ValueError as exc:
+            QMessageBox.warning(self, "lbviewer", str(exc))
+            self.statusBar().showMessage(str(exc))
+
+    def _save_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save session", "session.json",
+                                              "Sessions (*.json)")
+        if path:
+            self._ask(self.save_session, path)
+
+    def _load_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open session", "", "Sessions (*.json)")
+        if path:
+            self._ask(self.load_session, path)
+
+    def _export_dialog(self) -> None:
+        dlg = ExportDialog(self)
+        if dlg.exec() != QDialog.DialogCode.Accepted:
+            return
+        path, _ = QFileDialog.getSaveFileName(self, "Export PNG", "lbviewer.png", "PNG (*.png)")
+        if path:
+            what = "all" if dlg.what.currentIndex() == 0 else "active"
+            self._ask(lambda p: self.export_views(p, what, dlg.scale.value(),
+                                                  dlg.transparent.isChecked()), path)
+
+    def export_views(self, path: str | Path, what: str = "all", scale: int = 1,
+                     transparent: bool = False) -> Path:
+        """Save the active view or a 2×2 composite of all views as PNG.
+
+        Raises
+        ------
+        ValueError
+            If the file cannot be written.
+        """
+        if what == "active":
+            img = self.views[self.active_view].image(scale, transparent)
+        else:
+            tiles = [v.image(scale, transparent) for v in self.views]
+            h = max(t.shape[0] for t in tiles)
+            w = max(t.shape[1] for t in tiles)
+            c = tiles[0].shape[2]
+            img = np.zeros((2 * h, 2 * w, c), np.uint8)
+            if c == 3:
+                img[:] = 255
+            for i, t in enumerate(tiles):
+                r, q = divmod(i, 2)
+                img[r * h:r * h + t.shape[0], q * w:q * w + t.shape[1]] = t
+        return _save_png(img, path)
+
+    def save_window_png(self, path: str | Path) -> Path:
+        """A PNG of the whole window, the 3-D views painted from their renders.
+
+        Raises
+        ------
+        ValueError
+            If the file cannot be written.
+        """
+        pixmap = self.grab()
+        painter = QPainter(pixmap)
+        for v in self.views:
+            widget = v.plotter.interactor
+            img = np.ascontiguousarray(v.image(1, False))
+            qimg = QImage(img.data, img.shape[1], img.shape[0], 3 * img.shape[1],
+                          QImage.Format.Format_RGB888)
+            top_left = widget.mapTo(self, QPoint(0, 0))
+            painter.drawImage(top_left, qimg.scaled(widget.width(), widget.height()))
+        painter.end()
+        path = Path(path)
+        if not pixmap.save(str(path), "PNG"):
+            raise ValueError(f"cannot write {path}")
+        return path
+
+    # -- closing ----------------------------------------------------------------------
+    def closeEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """Stop the worker and close the render windows before the window goes."""
+        self.runner.wait(20000)
+        for v in self.views:
+            v.close_view()
+        super().closeEvent(event)
+
+
+def _save_png(img: np.ndarray, path: str | Path) -> Path:
+    path = Path(path)
+    try:
+        Image.fromarray(img).save(path, format="PNG")
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"cannot write {path}: {exc}") from None
+    return path

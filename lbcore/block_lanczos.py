@@ -1,0 +1,185 @@
+"""Block shift-invert Lanczos with full re-orthogonalisation, in BLAS-3.
+
+For the largest eigenvalues ``θ`` of a symmetric positive definite operator ``T``
+(here ``T = (A − σI)⁻¹``, so ``θ = 1 / (λ − σ)`` and the largest ``θ`` are the
+smallest ``λ``). Unlike ARPACK, which orthogonalises one vector at a time
+(BLAS-2) and restarts, this builds one Krylov basis block by block: every block
+of ``b`` vectors comes from ``b`` linear solves at once, is orthogonalised
+against the whole basis twice with matrix products (classical Gram–Schmidt
+twice, as large DGEMMs), and the Rayleigh–Ritz step works on the small
+projected matrix. The basis grows until the ``k`` wanted Ritz pairs have
+converged.
+
+Missed eigenvalues: a block Krylov method finds every eigenvalue of the wanted
+end of the spectrum whose multiplicity is below the block size, from a random
+start block; the block size (≥ 16) is far above the multiplicities a surface
+mesh has (1 or 2 for a disk).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import numpy as np
+import scipy.linalg as sla
+
+__all__ = ["block_lanczos"]
+
+log = logging.getLogger(__name__)
+
+
+def _cholesky_qr(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """``w = q r`` by Cholesky QR, twice (BLAS-3); ``None`` if ``w`` is near rank-deficient."""
+    r_total = np.eye(w.shape[1])
+    q = w
+    for _ in range(2):
+        gram = q.T @ q
+        try:
+            r = sla.cholesky(gram, lower=False, check_finite=False)
+        except np.linalg.LinAlgError:
+            return None
+        d = np.abs(np.diag(r))
+        if d.min() <= 1e-7 * d.max():
+            return None
+        q = sla.solve_triangular(r, q.T, trans="T", lower=False, check_finite=False).T
+        r_total = r @ r_total
+    return q, r_total
+
+
+def _orthonormal_block(w: np.ndarray, basis: np.ndarray, rng: np.random.Generator
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormalise ``w`` (already orthogonal to ``basis``): ``w = q r``.
+
+    Cholesky QR twice where ``w`` is well conditioned; otherwise Householder QR,
+    with (nearly) dependent columns replaced by fresh random directions
+    orthogonal to everything so far (their rows of ``r`` are zero).
+    """
+    fast = _cholesky_qr(w)
+    if fast is not None:
+        return fast
+    q, r = sla.qr(w, mode="economic", check_finite=False)
+    scale = np.abs(np.diag(r)).max() if r.size else 0.0
+    weak = np.abs(np.diag(r)) <= 1e-10 * max(scale, 1e-300)
+    if np.any(weak):  # the Krylov space has (nearly) closed: continue with fresh directions
+        fresh = rng.standard_normal((w.shape[0], int(weak.sum())))
+        for _ in range(2):
+            fresh -= basis @ (basis.T @ fresh)
+            fresh -= q[:, ~weak] @ (q[:, ~weak].T @ fresh)
+        q[:, weak] = sla.qr(fresh, mode="economic", check_finite=False)[0]
+        r[weak, :] = 0.0
+    return q, r
+
+
+def block_lanczos(
+    apply: Callable[[np.ndarray], np.ndarray],
+    n: int,
+    k: int,
+    block: int = 32,
+    tol: float = 1e-12,
+    max_basis: int | None = None,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The ``k`` largest eigenpairs of a symmetric positive definite operator.
+
+    Parameters
+    ----------
+    apply : callable
+        ``apply(X)`` returns ``T @ X`` for a block ``X`` of shape (n, b).
+    n : int
+        Dimension.
+    k : int
+        Eigenpairs wanted.
+    block : int
+        Block size ``b``.
+    tol : float
+        A Ritz pair ``(θ, y)`` has converged when ``‖T y − θ y‖ ≤ tol · θ``.
+    max_basis : int, optional
+        Largest basis (default ``min(n, 6k + 8b)``).
+    seed : int
+        Seeds the random start block.
+
+    Returns
+    -------
+    theta : ndarray, shape (k,)
+        Eigenvalues of ``T``, descending.
+    vectors : ndarray, shape (n, k)
+        Orthonormal eigenvectors.
+    applications : int
+        Columns ``T`` was applied to (linear solves, for shift-invert).
+
+    Raises
+    ------
+    RuntimeError
+        If the basis reaches ``max_basis`` before ``k`` pairs converge.
+
+    Notes
+    -----
+    Each new block ``W = T Q_j`` first loses its components along the two
+    latest blocks (the Lanczos recurrence), then is orthogonalised against the
+    whole basis once more, and a third time only where that pass removed much
+    (Kahan–Parlett's "twice is enough"). Convergence is checked by a
+    Rayleigh–Ritz step on the projected matrix, at basis sizes extrapolated
+    from the rate at which pairs have been converging.
+    """
+    rng = np.random.default_rng(seed)
+    b = int(block)
+    limit = int(max_basis or min(n, 6 * k + 8 * b))
+    limit = max(limit, min(n, k + b))
+    basis = np.empty((n, limit + b), order="F")
+    proj = np.zeros((limit + b, limit + b))
+    q, _ = _orthonormal_block(rng.standard_normal((n, b)), basis[:, :0], rng)
+    basis[:, :b] = q
+    cur = b  # columns in the basis
+    done = 0  # columns T has been applied to
+    next_check = max(k + 2 * b, int(1.8 * k))
+    last = None  # (basis size, converged) at the previous check
+    while True:
+        w = apply(np.ascontiguousarray(basis[:, done:done + b]))
+        applied = done
+        done += b
+        lo = max(0, applied - b)
+        local = basis[:, lo:cur]
+        h_local = local.T @ w
+        w -= local @ h_local
+        active = basis[:, :cur]
+        norm_before = np.linalg.norm(w, axis=0)
+        h = active.T @ w
+        w -= active @ h
+        h[lo:cur] += h_local
+        if np.any(np.linalg.norm(w, axis=0) < 0.5 * norm_before):
+            h2 = active.T @ w
+            w -= active @ h2
+            h += h2
+        proj[:cur, applied:done] = h
+        if cur + b > limit + b or cur >= n:
+            raise RuntimeError(f"block Lanczos did not converge {k} pairs in a basis of {cur}")
+        qn, r = _orthonormal_block(w, active, rng)
+        basis[:, cur:cur + b] = qn
+        proj[cur:cur + b, applied:done] = r
+        cur += b
+        if done >= next_check or done >= min(n, limit):
+            m = done
+            t = proj[:m, :m]
+            theta, s = sla.eigh(0.5 * (t + t.T), subset_by_index=[m - k, m - 1],
+                                check_finite=False)
+            # ‖T y − θ y‖ = ‖R s_last‖ for the latest coupling block R (rows after ``m``).
+            coupling = proj[m:m + b, m - b:m]
+            res = np.linalg.norm(coupling @ s[m - b:m, :], axis=0)
+            count = int(np.count_nonzero(res <= tol * np.abs(theta)))
+            log.debug("block Lanczos: basis %d, %d/%d converged", m, count, k)
+            if count == k:
+                order = np.argsort(theta)[::-1]
+                return theta[order], basis[:, :m] @ s[:, order], done
+            if done >= min(n, limit):
+                raise RuntimeError(
+                    f"block Lanczos converged {count} of {k} pairs in a basis of {m}"
+                )
+            # Extrapolate where the last pair converges (pairs converge at a steady rate).
+            if last is not None and count > last[1]:
+                rate = (count - last[1]) / (m - last[0])
+                ahead = int(0.8 * (k - count) / rate)
+            else:
+                ahead = max(2 * b, k // 3)
+            last = (m, count)
+            next_check = m + max(2 * b, b * (-(-ahead // b)))
