@@ -41,8 +41,19 @@ def pipeline(job: Job) -> Iterator[tuple[str, int, object]]:
     """The stages of a geometry change, as ``(kind, generation, payload)``.
 
     Kinds: ``stage`` (payload: a description), ``surface``, ``curvature``,
-    ``eigen`` (payload: ``(operators, eigenbasis)``), ``done`` (seconds taken).
+    ``eigen`` (payload: ``(operators, eigenbasis)``), ``done`` (seconds taken),
+    ``error`` (a one-line message: the job's exception, reported like a result so
+    that the latest-wins rule applies to it too).
     """
+    try:
+        yield from _stages(job)
+    except Exception as exc:  # noqa: BLE001 - every job error is shown in the window
+        text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        log.warning("job %d failed: %s", job.generation, text)
+        yield ("error", job.generation, text)
+
+
+def _stages(job: Job) -> Iterator[tuple[str, int, object]]:
     t0 = time.perf_counter()
     g = job.generation
     s = job.state.settings()
@@ -93,15 +104,11 @@ class Runner(QObject):
         job = Job(self.generation, state)
         self.stop()
         if self.sync:
-            try:
-                for item in pipeline(job):
-                    self._deliver(item)
-            except Exception as exc:  # noqa: BLE001 - every job error is shown in the window
-                self._error(job.generation, exc)
+            for item in pipeline(job):
+                self._deliver(item)
             return job.generation
         worker = thread_worker(pipeline, start_thread=False)(job)
         worker.yielded.connect(self._deliver)
-        worker.errored.connect(lambda exc, g=job.generation: self._error(g, exc))
         worker.finished.connect(lambda w=worker: self._finished(w))
         self._worker = worker
         worker.start()
@@ -129,12 +136,7 @@ class Runner(QObject):
             return
         if kind == "stage":
             self.stage.emit(str(payload))
+        elif kind == "error":
+            self.failed.emit(str(payload))
         else:
             self.result.emit(kind, payload)
-
-    def _error(self, generation: int, exc: BaseException) -> None:
-        if generation != self.generation:
-            return
-        text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        log.warning("job %d failed: %s", generation, text)
-        self.failed.emit(text)

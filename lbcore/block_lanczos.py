@@ -93,9 +93,10 @@ def block_lanczos(
     block : int
         Block size ``b``.
     tol : float
-        A Ritz pair ``(θ, y)`` has converged when ``‖T y − θ y‖ ≤ tol · θ``.
+        A Ritz pair ``(θ, y)`` has converged when ``‖T y − θ y‖ ≤ tol · θ``, or
+        when it reaches round-off, ``64 ε max θ``.
     max_basis : int, optional
-        Largest basis (default ``min(n, 6k + 8b)``).
+        Largest basis (default ``min(n, max(6k, k + 1200) + 8b)``).
     seed : int
         Seeds the random start block.
 
@@ -124,7 +125,7 @@ def block_lanczos(
     """
     rng = np.random.default_rng(seed)
     b = int(block)
-    limit = int(max_basis or min(n, 6 * k + 8 * b))
+    limit = int(max_basis or min(n, max(6 * k, k + 1200) + 8 * b))
     limit = max(limit, min(n, k + b))
     basis = np.empty((n, limit + b), order="F")
     proj = np.zeros((limit + b, limit + b))
@@ -166,7 +167,9 @@ def block_lanczos(
             # ‖T y − θ y‖ = ‖R s_last‖ for the latest coupling block R (rows after ``m``).
             coupling = proj[m:m + b, m - b:m]
             res = np.linalg.norm(coupling @ s[m - b:m, :], axis=0)
-            count = int(np.count_nonzero(res <= tol * np.abs(theta)))
+            # No residual can fall below round-off in the largest eigenvalue.
+            floor = 64 * np.finfo(float).eps * np.abs(theta).max()
+            count = int(np.count_nonzero(res <= np.maximum(tol * np.abs(theta), floor)))
             log.debug("block Lanczos: basis %d, %d/%d converged", m, count, k)
             if count == k:
                 order = np.argsort(theta)[::-1]

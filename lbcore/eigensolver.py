@@ -6,9 +6,12 @@ negative shift ``σ = −1 / area`` (so ``C − σB`` is positive definite and i
 factorised once by a sparse Cholesky, CHOLMOD through ``cholespy``). Eigenvectors
 come back B-orthonormal (``ΦᵀBΦ = I``) and sorted by ascending eigenvalue.
 
-``arpack`` is scipy's ``eigsh`` (implicitly restarted Lanczos, ARPACK), the
-method the paper's Matlab ``eigs`` uses too; ``dense`` is LAPACK on the full
-matrix, for small meshes and tests.
+``arpack`` (the default) is scipy's ``eigsh`` (implicitly restarted Lanczos,
+ARPACK), the method the paper's Matlab ``eigs`` uses too. ``block`` is our block
+Lanczos in BLAS-3 (:mod:`lbcore.block_lanczos`): the same answers to 1e-12,
+1.8× faster than ARPACK at 45,225 vertices and k = 300 on this machine, as fast
+at 20,081 (``benchmarks/eigensolve.py``). ``dense`` is LAPACK on the full matrix,
+for small meshes and tests.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ __all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis", "Chole
 log = logging.getLogger(__name__)
 
 SOLVERS = ("block", "arpack", "dense")
-DEFAULT_SOLVER = "block"
+DEFAULT_SOLVER = "arpack"
 
 
 @dataclass(frozen=True)
@@ -136,7 +139,11 @@ def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndarr
     def apply(y: np.ndarray) -> np.ndarray:
         return root * factor.solve(root * y)
 
-    theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed)
+    try:
+        theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed)
+    except RuntimeError as exc:  # never seen on cornea meshes; ARPACK restarts instead
+        log.warning("%s; falling back to ARPACK", exc)
+        return _arpack(c, m, k, seed)
     log.debug("block Lanczos: %d solves for %d pairs", solves, k)
     return sigma + 1.0 / theta, y / root
 

@@ -82,3 +82,28 @@ def test_k_out_of_range(ops_a):
         solve_eigenbasis(ops, len(ops.mass))
     with pytest.raises(ValueError, match="unknown eigensolver"):
         solve_eigenbasis(ops, 5, "lobpcg-magic")
+
+
+@pytest.mark.parametrize("grid, k", [(24, 60), (40, 120)])
+def test_block_lanczos_agrees_with_arpack(grid, k):
+    s = model_surface(PRESETS["A"], grid, 90.0, seed=1)
+    ops = assemble(s.vertices, s.faces)
+    fast = solve_eigenbasis(ops, k, "block", seed=3)
+    ref = solve_eigenbasis(ops, k, "arpack")
+    assert fast.solver == "block"
+    np.testing.assert_allclose(fast.values[1:], ref.values[1:], rtol=1e-10)
+    gram = fast.vectors.T @ (ops.mass[:, None] * fast.vectors)
+    np.testing.assert_allclose(gram, np.eye(k), atol=1e-10)
+    assert fast.max_residual <= 1e-6
+
+
+def test_block_lanczos_finds_every_member_of_degenerate_pairs():
+    # The flat disk: modes cos(mθ), sin(mθ) come in (nearly) equal pairs.
+    xy, faces = disk_mesh(30, 5.0)
+    v = np.column_stack([xy, np.zeros(len(xy))])
+    ops = assemble(v, faces)
+    fast = solve_eigenbasis(ops, 80, "block")
+    ref = solve_eigenbasis(ops, 80, "dense")
+    np.testing.assert_allclose(fast.values[1:], ref.values[1:], rtol=1e-10)
+    pairs = np.isclose(ref.values[1:-1], ref.values[2:], rtol=1e-3).sum()
+    assert pairs >= 10  # the test really has clusters

@@ -1,0 +1,212 @@
+"""The viewer in a real window (under Xvfb): controls, worker, views, export, sessions."""
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import psutil
+import pytest
+from PIL import Image
+
+from app.state import ViewerState, load_session
+from app.window import MainWindow
+
+pytestmark = pytest.mark.gui
+
+SMALL = ViewerState(grid=24, kmax=60, k=20)
+
+
+def picture_ok(img):
+    img = np.asarray(img)
+    assert img.ndim == 3 and img.shape[0] > 50 and img.shape[1] > 50
+    assert img[..., :3].std() > 5  # not blank
+    return img
+
+
+@pytest.fixture
+def window(qtbot):
+    w = MainWindow(SMALL)
+    qtbot.addWidget(w)
+    w.resize(1400, 900)
+    w.show()
+    with qtbot.waitSignal(w.computed, timeout=120_000):
+        pass
+    yield w
+    w.close()
+
+
+def bump_screen_box(view, x, y, z, half=25):
+    """Pixel box around a world point in a view's screenshot."""
+    ren = view.plotter.renderer
+    ren.SetWorldPoint(x, y, z, 1.0)
+    ren.WorldToDisplay()
+    dx, dy, _ = ren.GetDisplayPoint()
+    h = view.plotter.window_size[1]
+    r, c = int(h - dy), int(dx)
+    return slice(max(r - half, 0), r + half), slice(max(c - half, 0), c + half)
+
+
+def test_starts_with_results(window):
+    assert window.surface.n_vertices == 1_793
+    assert window.eigenbasis.k == 60
+    assert "ready" in window.statusBar().currentMessage()
+    for v in window.views:
+        picture_ok(v.image())
+
+
+def test_moving_a_slider_changes_the_view_where_the_bump_is(window, qtbot):
+    view = window.views[1]  # Gaussian curvature
+    before = view.image().astype(float)
+    p = window.surface.params
+    i = int(np.argmin(np.hypot(window.surface.xy[:, 0] - p.x0, window.surface.xy[:, 1] - p.y0)))
+    rows, cols = bump_screen_box(view, *window.surface.vertices[i])
+    far_rows, far_cols = bump_screen_box(view, *window.surface.vertices[
+        int(np.argmin(np.hypot(window.surface.xy[:, 0] + 3, window.surface.xy[:, 1] - 3)))])
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.controls.sliders["sigma_x"].setValue(1.2)
+        window.controls.sliders["sigma_y"].setValue(1.2)
+    after = view.image().astype(float)
+    near = np.abs(after[rows, cols] - before[rows, cols]).mean()
+    far = np.abs(after[far_rows, far_cols] - before[far_rows, far_cols]).mean()
+    assert near > 10 and near > 3 * far
+
+
+def test_k_change_reuses_the_eigenbasis(window, qtbot, monkeypatch):
+    import lbcore.eigensolver as es
+
+    calls = []
+    monkeypatch.setattr(es, "solve_eigenbasis", lambda *a, **k: calls.append(a))
+    solves = window.eigensolves
+    before = window.views[3].image().astype(float)
+    window.controls.k.setValue(5)
+    qtbot.wait(50)
+    after = window.views[3].image().astype(float)
+    assert calls == [] and window.eigensolves == solves
+    assert window.shown.k == 5
+    assert np.abs(after - before).mean() > 1
+    assert "k = 5" in window.views[3].title.text()
+
+
+def test_superseded_results_are_dropped(window, qtbot):
+    r = window.runner
+    dropped = r.dropped
+    first = replace(SMALL, params=SMALL.params.with_values(h0=0.1))
+    last = replace(SMALL, params=SMALL.params.with_values(h0=0.3))
+    window.pending = first
+    r.submit(first)
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.pending = last
+        r.submit(last)
+    qtbot.waitUntil(lambda: not r.busy, timeout=60_000)
+    qtbot.wait(200)
+    assert window.shown.params.h0 == pytest.approx(0.3)
+    assert window.surface.params.h0 == pytest.approx(0.3)
+    # a result that arrives from an older generation is dropped, the latest is shown
+    from app.worker import Runner
+
+    runner = Runner(sync=True)
+    runner.generation = 5
+    seen = []
+    runner.result.connect(lambda kind, payload: seen.append((kind, payload)))
+    runner._deliver(("curvature", 4, "stale"))
+    runner._deliver(("curvature", 5, "fresh"))
+    assert seen == [("curvature", "fresh")] and runner.dropped == 1
+    assert r.dropped >= dropped
+
+
+def test_bad_parameter_shows_message_and_keeps_the_last_result(window, qtbot):
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.controls.sliders["rx"].setValue(6.0)  # still valid
+    surface = window.surface
+    window.controls.sliders["qx"].setValue(0.9)  # now the conic's root goes negative
+    qtbot.waitUntil(lambda: "qx" in window.controls.error.text(), timeout=5000)
+    assert "square root negative" in window.controls.error.text()
+    assert "invalid" in window.statusBar().currentMessage()
+    qtbot.wait(400)
+    assert window.surface is surface  # the last valid result stays
+
+
+def test_export_views(window, tmp_path):
+    out = window.export_views(tmp_path / "all.png", "all", scale=2)
+    img = picture_ok(Image.open(out))
+    single = picture_ok(Image.open(window.export_views(tmp_path / "one.png", "active", 1)))
+    assert img.shape[0] > single.shape[0] and img.shape[1] > single.shape[1]
+    clear = np.asarray(Image.open(window.export_views(tmp_path / "t.png", "active", 1, True)))
+    assert clear.shape[2] == 4 and clear[..., 3].min() == 0 and clear[..., 3].max() == 255
+    with pytest.raises(ValueError, match="cannot write"):
+        window.export_views(tmp_path / "missing" / "x.png")
+    picture_ok(Image.open(window.save_window_png(tmp_path / "window.png")))
+
+
+def test_session_round_trip_and_bad_files(window, tmp_path, qtbot):
+    window.controls.sliders["h0"].setValue(0.25)
+    window.controls.seed.setValue(7)
+    path = tmp_path / "s.json"
+    window.save_session(path)
+    state, view = load_session(path)
+    assert state.params.h0 == pytest.approx(0.25) and state.seed == 7
+    assert set(view) >= {"top_view", "lock_ranges", "camera"}
+    window.controls.sliders["h0"].setValue(0.1)
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.load_session(path)
+    assert window.current_state().params.h0 == pytest.approx(0.25)
+    assert window.current_state().seed == 7
+    bad = tmp_path / "bad.json"
+    for text, words in (("{nope", "not a JSON"), (json.dumps({"format": "x"}), "not an lbviewer"),
+                        (json.dumps({"format": "lbviewer-session/1",
+                                     "state": {"params": {"qx": 9.0}}}), "square root")):
+        bad.write_text(text)
+        before = window.current_state()
+        with pytest.raises(ValueError, match=words):
+            window.load_session(bad)
+        assert window.current_state() == before
+
+
+def test_memory_stays_flat_over_200_updates(window, qtbot):
+    proc = psutil.Process()
+    for k in range(1, 21):
+        window.controls.k.setValue(k)
+    qtbot.wait(10)
+    start = proc.memory_info().rss
+    for i in range(200):
+        window.controls.k.setValue(1 + i % 60)
+        window._show_fields()
+    qtbot.wait(10)
+    grown = (proc.memory_info().rss - start) / 2**20
+    assert grown < 40, f"{grown:.1f} MiB"
+
+
+def test_top_view_and_reset_camera(window):
+    window.set_top_view(True)
+    cam = window.views[0].plotter.camera
+    assert abs(cam.direction[2]) == pytest.approx(1.0, abs=1e-6)
+    assert window.views[3].plotter.camera is cam  # linked
+    window.set_top_view(False)
+    assert abs(cam.direction[2]) < 0.9
+
+
+def test_closing_while_computing_is_clean(qtbot):
+    w = MainWindow(replace(SMALL, grid=60, kmax=150))
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitUntil(lambda: w.runner.busy, timeout=10_000)
+    w.close()
+    assert not w.runner.busy
+
+
+def test_lbviewer_screenshot_command(tmp_path):
+    out = tmp_path / "shot.png"
+    p = subprocess.run([sys.executable, "-m", "app", "--screenshot", str(out), "--density",
+                        "5025", "--k", "30"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    img = picture_ok(Image.open(out))
+    assert img.shape[1] >= 1200
+    bad = subprocess.run([sys.executable, "-m", "app", "--screenshot", "/nonexistent/x.png"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0
+    assert bad.stderr.strip().count("\n") == 0 and "cannot write" in bad.stderr
+    worse = subprocess.run([sys.executable, "-m", "app", "--set", "qx=5"],
+                           capture_output=True, text=True, timeout=60)
+    assert worse.returncode == 2 and "square root" in worse.stderr
