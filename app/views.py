@@ -43,7 +43,7 @@ class SurfaceView(QWidget):
         self.title = QLabel(title)
         self.title.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.title.setStyleSheet("font-weight: bold;")
-        self.plotter = QtInteractor(self, auto_update=False)
+        self.plotter = QtInteractor(self, auto_update=False, off_screen=False)
         self.plotter.set_background("white")
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)

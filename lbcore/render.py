@@ -5,7 +5,6 @@ Kept apart from the numerical modules: only the ``figure`` command imports it.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,17 +43,10 @@ class Panel:
     top: bool = False
 
 
-def _pyvista():
-    os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
-    import pyvista as pv
-
-    pv.OFF_SCREEN = True
-    return pv
-
-
 def render_panel(panel: Panel, size: tuple[int, int] = (640, 560)) -> np.ndarray:
     """Render one panel off screen; returns an RGB image, shape (h, w, 3), uint8."""
-    pv = _pyvista()
+    import pyvista as pv
+
     mesh = pv.PolyData.from_regular_faces(np.asarray(panel.vertices, float),
                                           np.asarray(panel.faces, np.int64))
     plotter = pv.Plotter(off_screen=True, window_size=size)

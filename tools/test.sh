@@ -18,7 +18,7 @@ if command -v apt-get >/dev/null 2>&1; then
     fi
 fi
 
-python3 -m venv .venv
+[ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[test]"
 

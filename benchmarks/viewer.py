@@ -1,0 +1,95 @@
+"""Viewer latency: GUI-thread stalls during a geometry change, time to curvature and to
+reconstruction, and the cost of a k change. Needs a display (run under xvfb-run).
+
+    xvfb-run -a python benchmarks/viewer.py [--densities 20081,45225] [--kmax 300]
+
+Prints one table; nothing here is asserted (the machine is shared and noisy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+import numpy as np
+from PySide6.QtCore import QElapsedTimer, QTimer
+from PySide6.QtWidgets import QApplication
+
+from app.state import ViewerState
+from app.window import MainWindow
+from lbcore.mesh import grid_for_density
+
+
+def wait_for(app, predicate, timeout_s=600.0):
+    t0 = time.perf_counter()
+    while not predicate():
+        app.processEvents()
+        time.sleep(0.002)
+        if time.perf_counter() - t0 > timeout_s:
+            raise TimeoutError
+
+
+def measure(app, density: int, kmax: int) -> dict[str, float]:
+    w = MainWindow(replace(ViewerState(), grid=grid_for_density(density), kmax=kmax, k=100))
+    w.resize(1600, 1000)
+    w.show()
+    done = {"n": 0}
+    w.computed.connect(lambda: done.__setitem__("n", done["n"] + 1))
+    wait_for(app, lambda: done["n"] >= 1)
+    # timer latency while the next geometry change is computed
+    gaps, clock = [], QElapsedTimer()
+    clock.start()
+    last = {"t": clock.elapsed()}
+
+    def tick():
+        now = clock.elapsed()
+        gaps.append(now - last["t"])
+        last["t"] = now
+
+    timer = QTimer()
+    timer.setInterval(10)
+    timer.timeout.connect(tick)
+    stamps = {}
+    w.runner.result.connect(lambda kind, _: stamps.setdefault(kind, time.perf_counter()))
+    timer.start()
+    t0 = time.perf_counter()
+    w.controls.sliders["h0"].setValue(0.3)  # debounced 150 ms, then the worker runs
+    wait_for(app, lambda: done["n"] >= 2)
+    timer.stop()
+    # k changes: the reconstruction from the stored eigenbasis
+    ks = [5, 50, 150, 300 if kmax >= 300 else kmax, 100]
+    times = []
+    for k in ks:
+        t = time.perf_counter()
+        w.controls.k.setValue(k)
+        app.processEvents()
+        times.append(time.perf_counter() - t)
+    w.close()
+    return {
+        "max_gap_ms": float(max(gaps) - 10.0),
+        "curvature_s": stamps["curvature"] - t0,
+        "reconstruction_s": stamps["eigen"] - t0,
+        "k_change_ms": 1000 * float(np.median(times)),
+        "k_change_max_ms": 1000 * float(np.max(times)),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--densities", default="20081,45225")
+    ap.add_argument("--kmax", type=int, default=300)
+    args = ap.parse_args()
+    app = QApplication.instance() or QApplication([])
+    print("| vertices | modes | worst GUI stall ms | curvature shown s | reconstruction "
+          "shown s | k change ms (median / max) |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: |")
+    for d in (int(x) for x in args.densities.split(",")):
+        r = measure(app, d, args.kmax)
+        print(f"| {d:,} | {args.kmax} | {r['max_gap_ms']:.0f} | {r['curvature_s']:.2f} | "
+              f"{r['reconstruction_s']:.2f} | {r['k_change_ms']:.0f} / "
+              f"{r['k_change_max_ms']:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
