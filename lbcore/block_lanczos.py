@@ -79,6 +79,7 @@ def block_lanczos(
     tol: float = 1e-12,
     max_basis: int | None = None,
     seed: int = 0,
+    known: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """The ``k`` largest eigenpairs of a symmetric positive definite operator.
 
@@ -99,6 +100,11 @@ def block_lanczos(
         Largest basis (default ``min(n, max(6k, k + 1200) + 8b)``).
     seed : int
         Seeds the random start block.
+    known : (ndarray (p,), ndarray (n, p)), optional
+        Eigenpairs known exactly (orthonormal vectors), for instance the constant
+        null mode of a Neumann Laplacian. They are kept in the basis from the
+        start, so the Krylov space never spends effort on them; the largest of
+        them would otherwise stretch the spectrum the method has to resolve.
 
     Returns
     -------
@@ -127,12 +133,20 @@ def block_lanczos(
     b = int(block)
     limit = int(max_basis or min(n, max(6 * k, k + 1200) + 8 * b))
     limit = max(limit, min(n, k + b))
-    basis = np.empty((n, limit + b), order="F")
-    proj = np.zeros((limit + b, limit + b))
-    q, _ = _orthonormal_block(rng.standard_normal((n, b)), basis[:, :0], rng)
-    basis[:, :b] = q
-    cur = b  # columns in the basis
-    done = 0  # columns T has been applied to
+    p0 = 0 if known is None else known[1].shape[1]
+    basis = np.empty((n, limit + b + p0), order="F")
+    proj = np.zeros((limit + b + p0, limit + b + p0))
+    if known is not None:
+        basis[:, :p0] = known[1]
+        proj[:p0, :p0] = np.diag(known[0])
+    start = rng.standard_normal((n, b))
+    for _ in range(2):
+        start -= basis[:, :p0] @ (basis[:, :p0].T @ start)
+    q, _ = _orthonormal_block(start, basis[:, :p0], rng)
+    basis[:, p0:p0 + b] = q
+    cur = p0 + b  # columns in the basis
+    done = p0  # columns T has been applied to (the known ones need not be)
+    limit += p0
     next_check = max(k + 2 * b, int(1.8 * k))
     last = None  # (basis size, converged) at the previous check
     while True:
@@ -181,7 +195,7 @@ def block_lanczos(
             # Extrapolate where the last pair converges (pairs converge at a steady rate).
             if last is not None and count > last[1]:
                 rate = (count - last[1]) / (m - last[0])
-                ahead = int(0.8 * (k - count) / rate)
+                ahead = min(int(0.8 * (k - count) / rate), max(2 * b, m // 4))
             else:
                 ahead = max(2 * b, k // 3)
             last = (m, count)

@@ -131,7 +131,8 @@ def _arpack(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndar
     return vals, dinv[:, None] * y
 
 
-def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int, neumann: bool
+           ) -> tuple[np.ndarray, np.ndarray, str]:
     sigma = -1.0 / m.sum()
     root = np.sqrt(m)[:, None]
     factor = CholeskyFactor(c - sigma * sp.diags(m))
@@ -139,13 +140,16 @@ def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndarr
     def apply(y: np.ndarray) -> np.ndarray:
         return root * factor.solve(root * y)
 
+    # Neumann: the constant is an exact null vector (C·1 = 0); in standard form it is
+    # B^{1/2}·1 / √area with θ = 1 / (0 − σ).
+    known = (np.array([-1.0 / sigma]), root / np.sqrt(m.sum())) if neumann else None
     try:
-        theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed)
+        theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed, known=known)
     except RuntimeError as exc:  # never seen on cornea meshes; ARPACK restarts instead
         log.warning("%s; falling back to ARPACK", exc)
-        return _arpack(c, m, k, seed)
+        return (*_arpack(c, m, k, seed), "arpack")
     log.debug("block Lanczos: %d solves for %d pairs", solves, k)
-    return sigma + 1.0 / theta, y / root
+    return sigma + 1.0 / theta, y / root, "block"
 
 
 def _dense(c: sp.csc_matrix, m: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -163,8 +167,9 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         Stiffness and mass.
     k : int
         Number of eigenpairs, ``1 <= k < n_free``.
-    solver : {"arpack", "dense"}
-        See the module docstring.
+    solver : {"arpack", "block", "dense"}
+        See the module docstring (``block`` solves meshes of up to 1,500 vertices
+        densely; ``Eigenbasis.solver`` names the method that ran).
     seed : int
         Seeds the start vector, so a result is reproducible.
 
@@ -185,10 +190,12 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         )
     if solver not in SOLVERS:
         raise ValueError(f"unknown eigensolver {solver!r}; allowed: {', '.join(SOLVERS)}")
+    used = solver
     if solver == "dense" or (solver == "block" and n <= 1500):
         vals, vecs = _dense(c, m, int(k))
+        used = "dense"
     elif solver == "block":
-        vals, vecs = _block(c, m, int(k), seed)
+        vals, vecs, used = _block(c, m, int(k), seed, ops.boundary == "neumann")
     else:
         vals, vecs = _arpack(c, m, int(k), seed)
     order = np.argsort(vals)
@@ -203,5 +210,5 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         full = np.zeros((len(ops.mass), vecs.shape[1]))
         full[ops.free] = vecs
         vecs = full
-    log.debug("%s: %d eigenpairs, max residual %.2e", solver, k, res.max())
-    return Eigenbasis(vals, vecs, solver, float(res.max()))
+    log.debug("%s: %d eigenpairs, max residual %.2e", used, k, res.max())
+    return Eigenbasis(vals, vecs, used, float(res.max()))
