@@ -59,10 +59,10 @@ def render_panel(panel: Panel, size: tuple[int, int] = (640, 560)) -> np.ndarray
         plotter.add_mesh(
             mesh, scalars="field", cmap=panel.cmap, clim=panel.clim, smooth_shading=True,
             lighting=not panel.top,
-            scalar_bar_args={"title": panel.label, "color": "black", "vertical": False,
-                             "position_x": 0.15, "position_y": 0.04, "width": 0.7,
-                             "height": 0.08, "title_font_size": 18, "label_font_size": 15,
-                             "fmt": "%.3g"},
+            scalar_bar_args={"title": panel.label, "color": "black", "vertical": True,
+                             "position_x": 0.84, "position_y": 0.12, "width": 0.07,
+                             "height": 0.72, "title_font_size": 16, "label_font_size": 14,
+                             "n_labels": 5, "fmt": "%.3g"},
         )
     if panel.top:
         plotter.view_xy()
@@ -70,7 +70,15 @@ def render_panel(panel: Panel, size: tuple[int, int] = (640, 560)) -> np.ndarray
     else:
         plotter.view_vector((1.0, -1.6, 1.5), viewup=(0, 0, 1))
     plotter.reset_camera()
-    plotter.camera.zoom(1.25 if panel.top else 1.2)
+    if panel.scalars is not None:
+        # leave the right-hand strip to the colour bar: pan the surface left
+        cam = plotter.camera
+        right = np.cross(np.subtract(cam.focal_point, cam.position), cam.up)
+        right = right / np.linalg.norm(right)
+        shift = right * 0.09 * plotter.length
+        cam.focal_point = tuple(np.add(cam.focal_point, shift))
+        cam.position = tuple(np.add(cam.position, shift))
+    plotter.camera.zoom(1.1 if panel.top else 1.15)
     image = plotter.screenshot(return_img=True)
     plotter.close()
     return image
