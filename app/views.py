@@ -97,15 +97,19 @@ class SurfaceView(QWidget):
 
     def _build(self) -> None:
         self.plotter.remove_actor("surface", render=False)
-        self.plotter.remove_scalar_bar() if self.plotter.scalar_bars else None
+        if self.plotter.scalar_bars:
+            self.plotter.remove_scalar_bar()
+        # No smooth_shading: pyvista would draw a copy with normals, and the in-place
+        # updates of ``self.mesh`` would never reach the screen.
         self.actor = self.plotter.add_mesh(
             self.mesh, scalars="field", cmap=self.cmap, clim=self.clim, name="surface",
-            smooth_shading=True, reset_camera=False, show_scalar_bar=True,
+            smooth_shading=False, reset_camera=False, show_scalar_bar=True,
             scalar_bar_args={"title": self.label, "color": "black", "vertical": True,
                              "position_x": 0.86, "position_y": 0.1, "width": 0.06,
                              "height": 0.75, "fmt": "%.3g", "title_font_size": 13,
                              "label_font_size": 12, "n_labels": 5},
         )
+        assert self.actor.mapper.dataset is self.mesh
 
     def image(self, scale: int = 1, transparent: bool = False) -> np.ndarray:
         """A screenshot of the view, shape (h, w, 3 or 4), uint8."""

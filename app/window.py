@@ -116,7 +116,7 @@ class MainWindow(QMainWindow):
             SurfaceView("(a) mesh: elevation", "z (mm)", "viridis"),
             SurfaceView("(b) Gaussian curvature", FIELD_UNITS["gaussian"], "viridis"),
             SurfaceView("(c) mean curvature", FIELD_UNITS["mean"], "plasma"),
-            SurfaceView("(d) reconstruction", "distance to original (µm)", "inferno"),
+            SurfaceView("(d) reconstruction: distance to the surface", "Δ (µm)", "inferno"),
         ]
         grid = QWidget()
         gl = QGridLayout(grid)
@@ -521,7 +521,7 @@ class MainWindow(QMainWindow):
     # -- closing ----------------------------------------------------------------------
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt's name
         """Stop the worker and close the render windows before the window goes."""
-        self.runner.wait(20000)
+        self.runner.wait(500)
         for v in self.views:
             v.close_view()
         super().closeEvent(event)

@@ -288,7 +288,7 @@ def figure_3(out: Path, opt: FigureOptions) -> list[Path]:
     rim = (r > 4.5) & (r <= 5.0)
     bump = rb < 2 * np.sqrt(p.sigma_x * p.sigma_y)
     h_orig = _bump_height(p, xy, v)
-    label = "z − bump-free model (µm)"
+    label = "Δz (µm)"
     clim = (-100.0, 1000.0 * max(p.h0, 0.05))
     panels = [Panel(v, f, _without_bump_um(p, xy, v),
                     f"original ({a.surface.n_vertices:,} vertices)", label, clim, "viridis")]
@@ -311,8 +311,9 @@ def figure_3(out: Path, opt: FigureOptions) -> list[Path]:
                             "viridis"))
         prog.step()
     png = save_page(panels, out / "fig3.png", 3,
-                    f"Fig. 3 — spectral reconstruction of test A, SNR {opt.snr_fig3} dB "
-                    f"(bump in the original: {1000 * h_orig:.0f} µm)")
+                    f"Fig. 3 — spectral reconstruction of test A, SNR {opt.snr_fig3} dB; colour: "
+                    f"Δz, height above the bump-free model (bump in the original: "
+                    f"{1000 * h_orig:.0f} µm)")
     csv_path = _write_csv(out / "fig3.csv", list(rows[0]),
                           [[f"{x:.6g}" if isinstance(x, float) else x for x in row.values()]
                            for row in rows])
@@ -335,7 +336,7 @@ def _fig4_step(args: tuple) -> dict[str, np.ndarray]:
     settings, h0, sigma = args
     p = settings.params.with_values(h0=h0, sigma_x=sigma, sigma_y=sigma)
     a = analyze(settings.with_changes(params=p))
-    return {name: a.shape_dna(name) for name in FIELDS}
+    return {"n_vertices": a.surface.n_vertices, **{name: a.shape_dna(name) for name in FIELDS}}
 
 
 def figure_4(out: Path, opt: FigureOptions) -> list[Path]:
@@ -369,7 +370,10 @@ def figure_4(out: Path, opt: FigureOptions) -> list[Path]:
         ax.plot(h0, np.polyval(coef, h0), "-", lw=1.5, color=colours[name], alpha=0.8)
     ax.set_xlabel("h0 (mm)   [σx = σy from 0.5 to 2 mm alongside]")
     ax.set_ylabel(f"shape-DNA distance to test A (n = {n})")
-    ax.set_title("Fig. 4 — shape-DNA distance along the deformation (lines: quartic fits)")
+    snr = "no noise" if opt.snr_db is None else f"SNR {opt.snr_db:g} dB"
+    ax.set_title(f"Fig. 4 — shape-DNA distance along the deformation\n"
+                 f"({dnas[0]['n_vertices']:,} vertices, {snr}, k = {opt.fig4_k}; "
+                 "lines: quartic fits)", fontsize=11)
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -378,7 +382,7 @@ def figure_4(out: Path, opt: FigureOptions) -> list[Path]:
     plt.close(fig)
     steps_rel = {name: float(np.max(np.abs(np.diff(dist[name]))) / max(dist[name].max(), 1e-300))
                  for name in FIELDS}
-    data = {"n": n, "k": opt.fig4_k, "steps": len(steps),
+    data = {"n": n, "k": opt.fig4_k, "steps": len(steps), "n_vertices": dnas[0]["n_vertices"],
             "distance_at_step_0": {nm: float(dist[nm][0]) for nm in FIELDS},
             "final_distance": {nm: float(dist[nm][-1]) for nm in FIELDS},
             "largest_step_over_range": steps_rel, "quartic_fit_coefficients": fits}

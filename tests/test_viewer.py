@@ -68,6 +68,9 @@ def test_moving_a_slider_changes_the_view_where_the_bump_is(window, qtbot):
         window.controls.sliders["sigma_x"].setValue(1.2)
         window.controls.sliders["sigma_y"].setValue(1.2)
     after = view.image().astype(float)
+    shown = view.actor.mapper.dataset
+    np.testing.assert_array_equal(shown["field"], window.curvature.gaussian)
+    np.testing.assert_array_equal(shown.points, window.surface.vertices)
     near = np.abs(after[rows, cols] - before[rows, cols]).mean()
     far = np.abs(after[far_rows, far_cols] - before[far_rows, far_cols]).mean()
     assert near > 10 and near > 3 * far
@@ -85,6 +88,9 @@ def test_k_change_reuses_the_eigenbasis(window, qtbot, monkeypatch):
     after = window.views[3].image().astype(float)
     assert calls == [] and window.eigensolves == solves
     assert window.shown.k == 5
+    rec = window.views[3].actor.mapper.dataset.points
+    expected = window.eigenbasis.vectors[:, :5] @ window._coords[:5]
+    np.testing.assert_allclose(rec, expected, atol=1e-12)
     assert np.abs(after - before).mean() > 1
     assert "k = 5" in window.views[3].title.text()
 
