@@ -43,7 +43,8 @@ class SurfaceView(QWidget):
         self.title = QLabel(title)
         self.title.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.title.setStyleSheet("font-weight: bold;")
-        self.plotter = QtInteractor(self, auto_update=False, off_screen=False)
+        # One sample per pixel: multisampling costs more than it shows on software GL.
+        self.plotter = QtInteractor(self, auto_update=False, off_screen=False, multi_samples=1)
         self.plotter.set_background("white")
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)

@@ -269,7 +269,11 @@ class MainWindow(QMainWindow):
     def _result(self, kind: str, payload: object) -> None:
         if kind == "surface":
             self.surface = payload
+            # Until the new curvature and eigenbasis arrive, nothing may mix them with
+            # this surface (a new density changes every array's length).
             self.curvature = None
+            self.eigenbasis = None
+            self._coords = None
             self.views[0].show_surface(self.surface.vertices, self.surface.faces,
                                        self.surface.vertices[:, 2],
                                        robust_range(self.surface.vertices[:, 2]))

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from .analysis import FIELDS, Settings, analyze, load_npz
 from .curvature import ESTIMATORS
-from .eigensolver import SOLVERS
+from .eigensolver import DEFAULT_SOLVER, SOLVERS
 from .mesh import DENSITIES, grid_for_density
 from .model import PARAM_NAMES, PRESETS
 from .operators import BOUNDARY_CONDITIONS
@@ -102,7 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
                    type=_curvature_option, metavar="NAME=VALUE",
                    help="estimator option, e.g. rings=4 (jet) or radius=5 (igl)")
     a.add_argument("--boundary", default="neumann", choices=BOUNDARY_CONDITIONS)
-    a.add_argument("--solver", default="arpack", choices=SOLVERS, help="eigensolver")
+    a.add_argument("--solver", default=DEFAULT_SOLVER, choices=SOLVERS,
+                   help=f"eigensolver (default {DEFAULT_SOLVER})")
     a.add_argument("--out", help="write the result arrays to this .npz")
     a.add_argument("--json", action="store_true", help="print one JSON object to stdout")
 

@@ -6,12 +6,14 @@ negative shift ``σ = −1 / area`` (so ``C − σB`` is positive definite and i
 factorised once by a sparse Cholesky, CHOLMOD through ``cholespy``). Eigenvectors
 come back B-orthonormal (``ΦᵀBΦ = I``) and sorted by ascending eigenvalue.
 
-``arpack`` (the default) is scipy's ``eigsh`` (implicitly restarted Lanczos,
-ARPACK), the method the paper's Matlab ``eigs`` uses too. ``block`` is our block
-Lanczos in BLAS-3 (:mod:`lbcore.block_lanczos`): the same answers to 1e-12,
-1.8× faster than ARPACK at 45,225 vertices and k = 300 on this machine, as fast
-at 20,081 (``benchmarks/eigensolve.py``). ``dense`` is LAPACK on the full matrix,
-for small meshes and tests.
+``block`` (the default) is our block Lanczos in BLAS-3
+(:mod:`lbcore.block_lanczos`), on the same factorisation: the same eigenvalues as
+ARPACK to 1e-12, 1.8–2.4× faster than ARPACK at 45,225 vertices and k = 300 on
+this machine and 0.9–1.5× at 20,081 (``benchmarks/eigensolve.py``; the machine
+is shared, so the ratios move); should it ever not converge it falls back to
+ARPACK. ``arpack`` is scipy's ``eigsh`` (implicitly restarted Lanczos), the
+method the paper's Matlab ``eigs`` uses too. ``dense`` is LAPACK on the full
+matrix, for small meshes and tests.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ __all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis", "Chole
 log = logging.getLogger(__name__)
 
 SOLVERS = ("block", "arpack", "dense")
-DEFAULT_SOLVER = "arpack"
+DEFAULT_SOLVER = "block"
 
 
 @dataclass(frozen=True)

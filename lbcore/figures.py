@@ -311,9 +311,9 @@ def figure_3(out: Path, opt: FigureOptions) -> list[Path]:
                             "viridis"))
         prog.step()
     png = save_page(panels, out / "fig3.png", 3,
-                    f"Fig. 3 — spectral reconstruction of test A, SNR {opt.snr_fig3} dB; colour: "
-                    f"Δz, height above the bump-free model (bump in the original: "
-                    f"{1000 * h_orig:.0f} µm)")
+                    f"Fig. 3 — spectral reconstruction of test A, SNR {opt.snr_fig3} dB\n"
+                    f"colour: Δz, the height above the bump-free model "
+                    f"(bump in the original: {1000 * h_orig:.0f} µm)")
     csv_path = _write_csv(out / "fig3.csv", list(rows[0]),
                           [[f"{x:.6g}" if isinstance(x, float) else x for x in row.values()]
                            for row in rows])

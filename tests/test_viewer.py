@@ -216,3 +216,13 @@ def test_lbviewer_screenshot_command(tmp_path):
     worse = subprocess.run([sys.executable, "-m", "app", "--set", "qx=5"],
                            capture_output=True, text=True, timeout=60)
     assert worse.returncode == 2 and "square root" in worse.stderr
+
+
+def test_k_change_while_a_new_density_is_computed(window, qtbot):
+    # the surface arrives before the eigenbasis: nothing may mix the two
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.controls.density.setCurrentIndex(0)  # 5,025 vertices
+        qtbot.waitUntil(lambda: window.surface.n_vertices == 5025, timeout=60_000)
+        window.controls.k.setValue(7)
+    assert window.eigenbasis.vectors.shape[0] == 5025
+    assert window.views[3].actor.mapper.dataset.n_points == 5025
