@@ -37,7 +37,7 @@ def _parser() -> argparse.ArgumentParser:
 def _initial_state(args: argparse.Namespace):
     from dataclasses import replace
 
-    from lbcore.cli import _assignment
+    from lbcore.cli import parse_assignment
     from lbcore.mesh import grid_for_density
 
     from .state import VIEWER_PRESETS, ViewerState
@@ -46,7 +46,7 @@ def _initial_state(args: argparse.Namespace):
     values = {}
     for text in args.sets:
         try:
-            name, value = _assignment(text)
+            name, value = parse_assignment(text)
         except argparse.ArgumentTypeError as exc:
             raise ValueError(str(exc)) from None
         values[name] = value

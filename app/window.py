@@ -31,7 +31,7 @@ from PySide6.QtWidgets import (
     QSplitter,
     QWidget,
 )
-from superqt.utils import qdebounced, qthrottled
+from superqt.utils import qdebounced
 
 from lbcore.spectral import dna_distance, project, reconstruct, shape_dna
 
@@ -148,10 +148,6 @@ class MainWindow(QMainWindow):
         self.spectrum.pin_requested.connect(self.pin_reference)
         self.spectrum.unpin.clicked.connect(self.clear_reference)
         self._debounced_request = qdebounced(self.request, timeout=150)
-        # The spectrum plot is matplotlib (slow to redraw): its k marker follows at most
-        # every 250 ms while k is dragged; the reconstruction follows every change.
-        self._throttled_marker = qthrottled(lambda: self.spectrum.move_marker(self.shown.k),
-                                            timeout=250)
         self._build_menus()
         self._sync = sync
         self.pending: ViewerState | None = None
@@ -377,7 +373,7 @@ class MainWindow(QMainWindow):
             self._show_fields()
             self._show_spectrum()
         else:
-            self._throttled_marker()
+            self.spectrum.move_marker(self.shown.k)
         self._show_reconstruction()
 
     # -- reference, picking, presets --------------------------------------------------

@@ -23,7 +23,7 @@ from .model import PARAM_NAMES, PRESETS
 from .operators import BOUNDARY_CONDITIONS
 from .spectral import dna_distance
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "parse_assignment"]
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +54,8 @@ def _triple(text: str) -> tuple[float, float, float]:
     return tuple(_number(p) for p in parts)  # type: ignore[return-value]
 
 
-def _assignment(text: str) -> tuple[str, float]:
+def parse_assignment(text: str) -> tuple[str, float]:
+    """``NAME=VALUE`` for a model parameter (argparse type; raises ``ArgumentTypeError``)."""
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"{text!r} must be NAME=VALUE")
     name, value = text.split("=", 1)
@@ -82,7 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     a = sub.add_parser("analyze", help="analyse one model surface")
     a.add_argument("--preset", default="A", choices=sorted(PRESETS), help="parameter preset")
-    a.add_argument("--set", dest="sets", action="append", type=_assignment, default=[],
+    a.add_argument("--set", dest="sets", action="append", type=parse_assignment, default=[],
                    metavar="NAME=VALUE", help=f"change a parameter ({', '.join(PARAM_NAMES)})")
     dens = a.add_mutually_exclusive_group()
     dens.add_argument("--density", type=int, help=f"vertices: {', '.join(map(str, DENSITIES))}")
@@ -119,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     gd.add_argument("--density", type=int, help=f"vertices: {', '.join(map(str, DENSITIES))}")
     gd.add_argument("--grid", type=int, help="lattice steps across the radius")
     g.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
-    g.add_argument("--set", dest="sets", action="append", type=_assignment, default=[],
+    g.add_argument("--set", dest="sets", action="append", type=parse_assignment, default=[],
                    metavar="NAME=VALUE", help="change the reference surface")
     g.add_argument("--snr", type=_number, help="noise of the reference surface, dB "
                    "(default: the paper's, 90 dB; 80 dB for Fig. 3)")

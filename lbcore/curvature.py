@@ -242,8 +242,13 @@ def _fit_jets(
     degree: int,
     width: float | None,
     chunk: int = 2048,
-) -> tuple[np.ndarray, np.ndarray]:
+    at: np.ndarray | None = None,
+    nbr: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit height polynomials over ring neighbourhoods in each vertex's tangent frame.
+
+    ``at`` picks the vertices to fit (default all, then ``n`` below is their
+    number); ``nbr`` passes neighbourhoods already computed for ``rings``.
 
     Returns
     -------
@@ -252,14 +257,18 @@ def _fit_jets(
     noise_var : ndarray, shape (n,)
         Residual variance per degree of freedom, mm² (unweighted fits only:
         ``width=None``; NaN where the fit has no spare degrees of freedom).
+    counts : ndarray, shape (n,)
+        Vertices in each neighbourhood.
     """
     if not 2 <= degree <= 5:
         raise ValueError(f"degree must be 2 to 5, got {degree}")
     if width is not None and not width > 0:
         raise ValueError(f"width must be > 0, got {width}")
-    n = len(vertices)
     scale = rings * _mean_edge_length(vertices, faces)
-    nbr = ring_neighbourhoods(faces, n, rings)
+    if nbr is None:
+        nbr = ring_neighbourhoods(faces, len(vertices), rings)
+    at = np.arange(len(vertices)) if at is None else np.asarray(at)
+    n = len(at)
     normals = vertex_normals(vertices, faces)
     towards = _first_neighbour_direction(vertices, faces)
     p_count = (degree + 1) * (degree + 2) // 2
@@ -269,17 +278,18 @@ def _fit_jets(
     derivs = np.empty((n, 5))
     noise_var = np.full(n, np.nan)
     for start in range(0, n, chunk):
-        sl = slice(start, min(start + chunk, n))
-        idx = nbr[sl]
+        sel = at[start:start + chunk]
+        sl = slice(start, start + len(sel))
+        idx = nbr[sel]
         valid = idx >= 0
-        d = vertices[np.where(valid, idx, 0)] - vertices[sl][:, None, :]
+        d = vertices[np.where(valid, idx, 0)] - vertices[sel][:, None, :]
         if width is None:
             weight = valid.astype(float)
         else:
             r2 = np.einsum("nmk,nmk->nm", d, d)
             weight = np.exp(-r2 / (2 * (width * scale) ** 2)) * valid
-        nrm = normals[sl]
-        e1, e2 = _tangent_frames(nrm, towards[sl])
+        nrm = normals[sel]
+        e1, e2 = _tangent_frames(nrm, towards[sel])
         u = np.einsum("nmk,nk->nm", d, e1) / scale
         v = np.einsum("nmk,nk->nm", d, e2) / scale
         w = np.einsum("nmk,nk->nm", d, nrm) / scale
@@ -299,7 +309,7 @@ def _fit_jets(
             dof = valid.sum(axis=1) - p_count
             with np.errstate(invalid="ignore", divide="ignore"):
                 noise_var[sl] = np.where(dof > 0, (resid**2).sum(axis=1) * scale**2 / dof, np.nan)
-    return derivs, noise_var
+    return derivs, noise_var, (nbr[at] >= 0).sum(axis=1)
 
 
 def _graph_curvature(derivs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -315,14 +325,20 @@ def estimate_noise(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Standard deviation of the noise normal to the surface, mm.
 
     The residuals of unweighted quartic fits over 3-ring neighbourhoods, per
-    degree of freedom; the median over the vertices with full neighbourhoods,
+    degree of freedom; the median over (an even sample of at most 4,000 of) the
+    vertices with full neighbourhoods,
     corrected to a mean for a χ² distribution. A clean analytic surface gives
     its fitting error (a few nm or less here).
     """
     from scipy.stats import chi2
 
-    _, var = _fit_jets(vertices, faces, rings=3, degree=4, width=None)
-    nbr_count = (ring_neighbourhoods(faces, len(vertices), 3) >= 0).sum(axis=1)
+    nbr = ring_neighbourhoods(faces, len(vertices), 3)
+    count = (nbr >= 0).sum(axis=1)
+    full = np.flatnonzero(count == count.max())
+    # A median needs no more than a few thousand vertices: an even sample of them.
+    at = full[np.linspace(0, len(full) - 1, min(len(full), _NOISE_SAMPLE)).astype(int)]
+    _, var, nbr_count = _fit_jets(vertices, faces, rings=3, degree=4, width=None, at=at,
+                                  nbr=nbr)
     full = nbr_count == nbr_count.max()
     dof = int(nbr_count.max()) - 15
     sample = var[full & np.isfinite(var)]
@@ -330,6 +346,9 @@ def estimate_noise(vertices: np.ndarray, faces: np.ndarray) -> float:
         return 0.0
     return float(np.sqrt(np.median(sample) * dof / chi2.median(dof)))
 
+
+#: Vertices whose residuals make the noise estimate.
+_NOISE_SAMPLE = 4000
 
 #: Calibration of the automatic ring count (see :func:`auto_rings`).
 _RINGS_AT_REFERENCE = 5.0
@@ -397,7 +416,7 @@ def jet_curvature(
     if rings is None:
         rings = auto_rings(vertices, faces)
     rings = int(rings)
-    derivs, _ = _fit_jets(vertices, faces, rings, degree, width)
+    derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width)
     k, h = _graph_curvature(derivs)
     return _from_gaussian_mean(k, h, f"jet(rings={rings}, degree={degree})")
 

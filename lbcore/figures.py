@@ -421,10 +421,6 @@ def figure_5(out: Path, opt: FigureOptions) -> list[Path]:
 
 
 # --------------------------------------------------------------------------- Fig. 6
-def _fig6_run(settings: Settings):
-    return analyze(settings)
-
-
 def figure_6(out: Path, opt: FigureOptions) -> list[Path]:
     """Test A, A moved (Eq. 11) and A scaled (Eq. 12), and their shape-DNA distances."""
     from .render import Panel, save_page
@@ -433,7 +429,7 @@ def figure_6(out: Path, opt: FigureOptions) -> list[Path]:
     runs = [base, base.with_changes(rotate=(45.0, 0.0, 0.0), translate=(0.4, 0.0, 0.0)),
             base.with_changes(scale=1.005)]
     prog = Progress(len(runs), "fig6")
-    a, b, c = _map(_fig6_run, runs, opt.jobs, prog)
+    a, b, c = _map(analyze, runs, opt.jobs, prog)
     dist = {pair: {nm: a.distance(other, nm) for nm in FIELDS}
             for pair, other in (("A-B", b), ("A-C", c))}
     kclim = _clim(a.curvature.gaussian)

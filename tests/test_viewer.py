@@ -93,6 +93,7 @@ def test_k_change_reuses_the_eigenbasis(window, qtbot, monkeypatch):
     np.testing.assert_allclose(rec, expected, atol=1e-12)
     assert np.abs(after - before).mean() > 1
     assert "k = 5" in window.views[3].title.text()
+    assert window.spectrum.marker_position == pytest.approx(4.5)
 
 
 def test_superseded_results_are_dropped(window, qtbot):
