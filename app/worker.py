@@ -31,11 +31,12 @@ log = logging.getLogger(__name__)
 
 
 def _listen(conn) -> Iterator[tuple[str, int, object]]:
-    """Yield whatever the engine process sends, until it closes the pipe."""
+    """Yield whatever the engine process sends; ``("exit", 0, None)`` when it is gone."""
     while True:
         try:
             item = conn.recv()
         except (EOFError, OSError):
+            yield ("exit", 0, None)
             return
         yield item
 
@@ -107,14 +108,22 @@ class Runner(QObject):
         if self._process.is_alive():
             self._process.terminate()
             self._process.join(2)
+        self._process = None
         self._conn.close()
         if self._listener is not None:
             self._listener.quit()
-        self._process = None
         self.finished_generation = self.generation
 
     def _deliver(self, item: tuple[str, int, object]) -> None:
         kind, generation, payload = item
+        if kind == "exit":
+            if self._process is not None:  # not asked to stop: it crashed
+                log.error("the engine process stopped (exit code %s)", self._process.exitcode)
+                self._process = None
+                self.finished_generation = self.generation
+                self.failed.emit("the engine process stopped unexpectedly; "
+                                 "it restarts with the next change")
+            return
         if generation != self.generation:
             self.dropped += 1
             return

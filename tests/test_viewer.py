@@ -227,3 +227,14 @@ def test_k_change_while_a_new_density_is_computed(window, qtbot):
         window.controls.k.setValue(7)
     assert window.eigenbasis.vectors.shape[0] == 5025
     assert window.views[3].actor.mapper.dataset.n_points == 5025
+
+
+def test_a_crashed_engine_is_reported_and_restarted(window, qtbot):
+    window.runner._process.kill()
+    qtbot.waitUntil(lambda: "stopped unexpectedly" in window.controls.error.text(),
+                    timeout=20_000)
+    assert window.surface is not None  # the last result stays
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.controls.sliders["h0"].setValue(0.25)
+    assert window.surface.params.h0 == pytest.approx(0.25)
+    assert window.controls.error.text() == ""
