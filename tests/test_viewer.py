@@ -238,3 +238,13 @@ def test_a_crashed_engine_is_reported_and_restarted(window, qtbot):
         window.controls.sliders["h0"].setValue(0.25)
     assert window.surface.params.h0 == pytest.approx(0.25)
     assert window.controls.error.text() == ""
+
+
+def test_picking_a_vertex_shows_its_values(window):
+    i = 123
+    p = window.surface.vertices[i]
+    window.views[1]._on_pick(p + 1e-6)  # what pyvista's point picker hands over
+    text = window.info.text()
+    assert f"vertex {i}:" in text
+    assert f"K = {window.curvature.gaussian[i]:.4g}" in text
+    assert f"t = {window.surface.fields['thickness'][i]:.4f} mm" in text
