@@ -80,7 +80,7 @@ class ViewerState:
     def to_json(self) -> dict:
         """A JSON-ready dict."""
         data = asdict(self)
-        data["params"] = {k: v for k, v in self.params.as_dict().items()}
+        data["params"] = self.params.as_dict()
         return data
 
     @classmethod
