@@ -22,6 +22,9 @@ __all__ = ["Job", "pipeline", "serve"]
 
 log = logging.getLogger(__name__)
 
+#: Modes solved and shown first when many are asked for (the rest follow).
+FIRST_MODES = 50
+
 
 @dataclass(frozen=True)
 class Job:
@@ -35,7 +38,9 @@ def pipeline(job: Job) -> Iterator[tuple[str, int, object]]:
     """The stages of a geometry change, as ``(kind, generation, payload)``.
 
     Kinds: ``stage`` (payload: a description), ``surface``, ``curvature``,
-    ``eigen`` (payload: ``(operators, eigenbasis)``), ``done`` (seconds taken),
+    ``eigen`` (payload: ``(operators, eigenbasis)``; twice when more than
+    ``2 × FIRST_MODES`` modes are wanted: the first ``FIRST_MODES``, then all),
+    ``done`` (seconds taken),
     ``error`` (a one-line message: the job's exception, reported like a result so
     that the latest-wins rule applies to it too).
     """
@@ -60,6 +65,11 @@ def _stages(job: Job) -> Iterator[tuple[str, int, object]]:
     yield ("stage", g, "assembling C and B")
     ops = assemble(surface.vertices, surface.faces, s.boundary)
     k = min(s.k, surface.n_vertices - 1)
+    if k > 2 * FIRST_MODES:
+        # Progressive: the first modes come in a few seconds, the full basis later.
+        yield ("stage", g, f"eigensolve: first {FIRST_MODES} modes")
+        first = solve_eigenbasis(ops, FIRST_MODES, s.solver, seed=s.seed)
+        yield ("eigen", g, (ops, first))
     yield ("stage", g, f"eigensolve: {k} modes of {surface.n_vertices:,} vertices")
     eig = solve_eigenbasis(ops, k, s.solver, seed=s.seed)
     yield ("eigen", g, (ops, eig))

@@ -326,7 +326,10 @@ class MainWindow(QMainWindow):
         rec = reconstruct(self.eigenbasis.vectors, self._coords, k)
         dist = np.linalg.norm(rec - self.surface.vertices, axis=1) * 1000.0
         view = self.views[3]
-        view.set_title(f"(d) reconstruction, k = {k}: RMS {np.sqrt(np.mean(dist**2)):.1f} µm")
+        partial = (f" (of {self.shown.k}: first modes, the rest follow)"
+                   if k < self.shown.k else "")
+        view.set_title(f"(d) reconstruction, k = {k}{partial}: "
+                       f"RMS {np.sqrt(np.mean(dist**2)):.1f} µm")
         clim = view.clim if (self.lock_ranges and view.clim) else (0.0, max(
             float(np.percentile(dist, 99.5)), 1e-3))
         view.show_surface(rec, self.surface.faces, dist, clim)

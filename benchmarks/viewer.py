@@ -51,7 +51,12 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
     timer.setInterval(10)
     timer.timeout.connect(tick)
     stamps = {}
-    w.runner.result.connect(lambda kind, _: stamps.setdefault(kind, time.perf_counter()))
+
+    def stamp(kind, _payload):
+        stamps.setdefault(kind, time.perf_counter())
+        stamps[f"last {kind}"] = time.perf_counter()
+
+    w.runner.result.connect(stamp)
     timer.start()
     t0 = time.perf_counter()
     w.controls.sliders["h0"].setValue(0.3)  # debounced 150 ms, then the worker runs
@@ -69,7 +74,8 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
     return {
         "max_gap_ms": float(max(gaps) - 10.0),
         "curvature_s": stamps["curvature"] - t0,
-        "reconstruction_s": stamps["eigen"] - t0,
+        "first_reconstruction_s": stamps["eigen"] - t0,
+        "reconstruction_s": stamps["last eigen"] - t0,
         "k_change_ms": 1000 * float(np.median(times)),
         "k_change_max_ms": 1000 * float(np.max(times)),
     }
@@ -81,13 +87,14 @@ def main() -> None:
     ap.add_argument("--kmax", type=int, default=300)
     args = ap.parse_args()
     app = QApplication.instance() or QApplication([])
-    print("| vertices | modes | worst GUI stall ms | curvature shown s | reconstruction "
-          "shown s | k change ms (median / max) |")
-    print("| ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| vertices | modes | worst GUI stall ms | curvature shown s | first modes shown s "
+          "| all modes shown s | k change ms (median / max) |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for d in (int(x) for x in args.densities.split(",")):
         r = measure(app, d, args.kmax)
         print(f"| {d:,} | {args.kmax} | {r['max_gap_ms']:.0f} | {r['curvature_s']:.2f} | "
-              f"{r['reconstruction_s']:.2f} | {r['k_change_ms']:.0f} / "
+              f"{r['first_reconstruction_s']:.2f} | {r['reconstruction_s']:.2f} | "
+              f"{r['k_change_ms']:.0f} / "
               f"{r['k_change_max_ms']:.0f} |", flush=True)
 
 

@@ -248,3 +248,15 @@ def test_picking_a_vertex_shows_its_values(window):
     assert f"vertex {i}:" in text
     assert f"K = {window.curvature.gaussian[i]:.4g}" in text
     assert f"t = {window.surface.fields['thickness'][i]:.4f} mm" in text
+
+
+def test_first_modes_arrive_before_the_full_basis(qtbot):
+    from app.engine import FIRST_MODES, Job, pipeline
+
+    st = replace(SMALL, kmax=150)
+    kinds = [(kind, payload[1].k if kind == "eigen" else None)
+             for kind, _, payload in pipeline(Job(1, st))]
+    eig = [k for kind, k in kinds if kind == "eigen"]
+    assert eig == [FIRST_MODES, 150]
+    assert [kind for kind, _ in kinds if kind != "stage"] == [
+        "surface", "curvature", "eigen", "eigen", "done"]
