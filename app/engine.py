@@ -7,6 +7,8 @@ the GUI. See :mod:`app.worker` for the GUI side.
 from __future__ import annotations
 
 import logging
+import queue
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -22,8 +24,6 @@ __all__ = ["Job", "pipeline", "serve"]
 
 log = logging.getLogger(__name__)
 
-#: Modes solved and shown first when many are asked for (the rest follow).
-FIRST_MODES = 50
 
 
 @dataclass(frozen=True)
@@ -38,8 +38,8 @@ def pipeline(job: Job) -> Iterator[tuple[str, int, object]]:
     """The stages of a geometry change, as ``(kind, generation, payload)``.
 
     Kinds: ``stage`` (payload: a description), ``surface``, ``curvature``,
-    ``eigen`` (payload: ``(operators, eigenbasis)``; twice when more than
-    ``2 × FIRST_MODES`` modes are wanted: the first ``FIRST_MODES``, then all),
+    ``eigen`` (payload: ``(operators, eigenbasis)``; first partial bases, the
+    modes converged so far, then the full one),
     ``done`` (seconds taken),
     ``error`` (a one-line message: the job's exception, reported like a result so
     that the latest-wins rule applies to it too).
@@ -65,15 +65,53 @@ def _stages(job: Job) -> Iterator[tuple[str, int, object]]:
     yield ("stage", g, "assembling C and B")
     ops = assemble(surface.vertices, surface.faces, s.boundary)
     k = min(s.k, surface.n_vertices - 1)
-    if k > 2 * FIRST_MODES:
-        # Progressive: the first modes come in a few seconds, the full basis later.
-        yield ("stage", g, f"eigensolve: first {FIRST_MODES} modes")
-        first = solve_eigenbasis(ops, FIRST_MODES, s.solver, seed=s.seed)
-        yield ("eigen", g, (ops, first))
     yield ("stage", g, f"eigensolve: {k} modes of {surface.n_vertices:,} vertices")
-    eig = solve_eigenbasis(ops, k, s.solver, seed=s.seed)
-    yield ("eigen", g, (ops, eig))
+    for eig in _progressive_eigenbasis(ops, k, s.solver, s.seed):
+        yield ("eigen", g, (ops, eig))
     yield ("done", g, time.perf_counter() - t0)
+
+
+class _Cancelled(Exception):
+    pass
+
+
+def _progressive_eigenbasis(ops, k: int, solver: str, seed: int) -> Iterator:
+    """The eigenbasis, preceded by partial ones as their modes converge (block solver).
+
+    The solve runs in a thread of this (engine) process so that partial bases can
+    be yielded while it goes on; abandoning the generator (a newer job) stops the
+    solve at its next convergence check.
+    """
+    found: queue.Queue = queue.Queue()
+    cancel = threading.Event()
+    outcome: dict[str, object] = {}
+
+    def progress(partial) -> None:
+        if cancel.is_set():
+            raise _Cancelled
+        found.put(partial)
+
+    def run() -> None:
+        try:
+            outcome["basis"] = solve_eigenbasis(ops, k, solver, seed=seed, progress=progress)
+        except _Cancelled:
+            pass
+        except Exception as exc:  # noqa: BLE001 - handed to the generator, re-raised there
+            outcome["error"] = exc
+        finally:
+            found.put(None)
+
+    thread = threading.Thread(target=run, name="eigensolve", daemon=True)
+    thread.start()
+    try:
+        while (partial := found.get()) is not None:
+            yield partial
+    finally:
+        cancel.set()
+    thread.join()
+    if "error" in outcome:
+        raise outcome["error"]  # type: ignore[misc]
+    yield outcome["basis"]
 
 
 def serve(conn) -> None:

@@ -80,6 +80,7 @@ def block_lanczos(
     max_basis: int | None = None,
     seed: int = 0,
     known: tuple[np.ndarray, np.ndarray] | None = None,
+    progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """The ``k`` largest eigenpairs of a symmetric positive definite operator.
 
@@ -105,6 +106,10 @@ def block_lanczos(
         null mode of a Neumann Laplacian. They are kept in the basis from the
         start, so the Krylov space never spends effort on them; the largest of
         them would otherwise stretch the spectrum the method has to resolve.
+    progress : callable, optional
+        ``progress(theta, vectors)`` is called at convergence checks with the
+        leading run of converged pairs (largest ``θ`` first), when it has grown by
+        at least a block and holds at least 20 pairs; it may raise to abort.
 
     Returns
     -------
@@ -149,6 +154,7 @@ def block_lanczos(
     limit += p0
     next_check = max(k + 2 * b, int(1.8 * k))
     last = None  # (basis size, converged) at the previous check
+    reported = 0  # pairs handed to ``progress`` so far
     while True:
         w = apply(np.ascontiguousarray(basis[:, done:done + b]))
         applied = done
@@ -183,8 +189,14 @@ def block_lanczos(
             res = np.linalg.norm(coupling @ s[m - b:m, :], axis=0)
             # No residual can fall below round-off in the largest eigenvalue.
             floor = 64 * np.finfo(float).eps * np.abs(theta).max()
-            count = int(np.count_nonzero(res <= np.maximum(tol * np.abs(theta), floor)))
+            ok = res <= np.maximum(tol * np.abs(theta), floor)
+            count = int(np.count_nonzero(ok))
             log.debug("block Lanczos: basis %d, %d/%d converged", m, count, k)
+            lead = k if ok.all() else int(np.argmin(ok[::-1]))
+            if progress is not None and count < k and lead >= max(20, reported + b):
+                top = np.arange(k - 1, k - 1 - lead, -1)
+                progress(theta[top], basis[:, :m] @ s[:, top])
+                reported = lead
             if count == k:
                 order = np.argsort(theta)[::-1]
                 return theta[order], basis[:, :m] @ s[:, order], done

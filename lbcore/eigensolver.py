@@ -19,6 +19,7 @@ matrix, for small meshes and tests.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,7 +134,8 @@ def _arpack(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndar
     return vals, dinv[:, None] * y
 
 
-def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int, neumann: bool
+def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int, neumann: bool,
+           progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
            ) -> tuple[np.ndarray, np.ndarray, str]:
     sigma = -1.0 / m.sum()
     root = np.sqrt(m)[:, None]
@@ -145,8 +147,14 @@ def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int, neumann: bool
     # Neumann: the constant is an exact null vector (C·1 = 0); in standard form it is
     # B^{1/2}·1 / √area with θ = 1 / (0 − σ).
     known = (np.array([-1.0 / sigma]), root / np.sqrt(m.sum())) if neumann else None
+    relay = None
+    if progress is not None:
+        def relay(theta: np.ndarray, y: np.ndarray) -> None:
+            progress(sigma + 1.0 / theta, y / root)
+
     try:
-        theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed, known=known)
+        theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed, known=known,
+                                         progress=relay)
     except RuntimeError as exc:  # never seen on cornea meshes; ARPACK restarts instead
         log.warning("%s; falling back to ARPACK", exc)
         return (*_arpack(c, m, k, seed), "arpack")
@@ -160,7 +168,8 @@ def _dense(c: sp.csc_matrix, m: np.ndarray, k: int) -> tuple[np.ndarray, np.ndar
 
 
 def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
-                     seed: int = 0) -> Eigenbasis:
+                     seed: int = 0,
+                     progress: Callable[[Eigenbasis], None] | None = None) -> Eigenbasis:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ``.
 
     Parameters
@@ -174,6 +183,9 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         densely; ``Eigenbasis.solver`` names the method that ran).
     seed : int
         Seeds the start vector, so a result is reproducible.
+    progress : callable, optional
+        Called with partial eigenbases (the first modes that have converged, in
+        order) while ``block`` works; the other solvers never call it.
 
     Returns
     -------
@@ -197,9 +209,20 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         vals, vecs = _dense(c, m, int(k))
         used = "dense"
     elif solver == "block":
-        vals, vecs, used = _block(c, m, int(k), seed, ops.boundary == "neumann")
+        partial = None
+        if progress is not None:
+            def partial(vals: np.ndarray, vecs: np.ndarray) -> None:
+                progress(_finish(ops, c, m, vals, vecs, "block (partial)"))
+
+        vals, vecs, used = _block(c, m, int(k), seed, ops.boundary == "neumann", partial)
     else:
         vals, vecs = _arpack(c, m, int(k), seed)
+    return _finish(ops, c, m, vals, vecs, used)
+
+
+def _finish(ops: Operators, c: sp.csc_matrix, m: np.ndarray, vals: np.ndarray,
+            vecs: np.ndarray, used: str) -> Eigenbasis:
+    """Sort, fix φ0's sign, measure residuals, put back the Dirichlet rim."""
     order = np.argsort(vals)
     vals, vecs = vals[order], vecs[:, order]
     # φ0 (and any eigenvector with a clearly non-zero B-weighted sum) is given a
@@ -212,5 +235,5 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         full = np.zeros((len(ops.mass), vecs.shape[1]))
         full[ops.free] = vecs
         vecs = full
-    log.debug("%s: %d eigenpairs, max residual %.2e", used, k, res.max())
+    log.debug("%s: %d eigenpairs, max residual %.2e", used, len(vals), res.max())
     return Eigenbasis(vals, vecs, used, float(res.max()))

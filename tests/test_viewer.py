@@ -250,13 +250,16 @@ def test_picking_a_vertex_shows_its_values(window):
     assert f"t = {window.surface.fields['thickness'][i]:.4f} mm" in text
 
 
-def test_first_modes_arrive_before_the_full_basis(qtbot):
-    from app.engine import FIRST_MODES, Job, pipeline
+def test_first_modes_arrive_before_the_full_basis():
+    from app.engine import Job, pipeline
 
-    st = replace(SMALL, kmax=150)
-    kinds = [(kind, payload[1].k if kind == "eigen" else None)
-             for kind, _, payload in pipeline(Job(1, st))]
-    eig = [k for kind, k in kinds if kind == "eigen"]
-    assert eig == [FIRST_MODES, 150]
-    assert [kind for kind, _ in kinds if kind != "stage"] == [
-        "surface", "curvature", "eigen", "eigen", "done"]
+    st = replace(SMALL, grid=40, kmax=150)
+    items = [(kind, payload) for kind, _, payload in pipeline(Job(1, st))]
+    bases = [payload[1] for kind, payload in items if kind == "eigen"]
+    assert len(bases) >= 2 and bases[-1].k == 150
+    assert all(b.k < 150 for b in bases[:-1])
+    for partial in bases[:-1]:  # each partial basis is the start of the full one
+        np.testing.assert_allclose(partial.values, bases[-1].values[:partial.k], rtol=1e-9)
+        assert partial.max_residual <= 1e-6
+    assert [kind for kind, _ in items if kind not in ("stage", "eigen")] == [
+        "surface", "curvature", "done"]
