@@ -39,7 +39,8 @@ def pipeline(job: Job) -> Iterator[tuple[str, int, object]]:
 
     Kinds: ``stage`` (payload: a description), ``surface``, ``curvature``,
     ``eigen`` (payload: ``(operators, eigenbasis)``; first partial bases, the
-    modes converged so far, then the full one),
+    modes converged so far, then the full one; ``operators`` is ``None`` after
+    the first),
     ``done`` (seconds taken),
     ``error`` (a one-line message: the job's exception, reported like a result so
     that the latest-wins rule applies to it too).
@@ -66,8 +67,11 @@ def _stages(job: Job) -> Iterator[tuple[str, int, object]]:
     ops = assemble(surface.vertices, surface.faces, s.boundary)
     k = min(s.k, surface.n_vertices - 1)
     yield ("stage", g, f"eigensolve: {k} modes of {surface.n_vertices:,} vertices")
+    sent_ops = False
     for eig in _progressive_eigenbasis(ops, k, s.solver, s.seed):
-        yield ("eigen", g, (ops, eig))
+        # the operators cross the pipe once; later bases of the same job come alone
+        yield ("eigen", g, (None if sent_ops else ops, eig))
+        sent_ops = True
     yield ("done", g, time.perf_counter() - t0)
 
 

@@ -280,7 +280,9 @@ class MainWindow(QMainWindow):
             self.shown = self.pending
             self._show_fields()
         elif kind == "eigen":
-            self.operators, self.eigenbasis = payload
+            ops, self.eigenbasis = payload
+            if ops is not None:
+                self.operators = ops
             self.eigensolves += 1
             self._coords = project(self.eigenbasis.vectors, self.operators.mass,
                                    self.surface.vertices)

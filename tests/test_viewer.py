@@ -256,6 +256,8 @@ def test_first_modes_arrive_before_the_full_basis():
     st = replace(SMALL, grid=40, kmax=150)
     items = [(kind, payload) for kind, _, payload in pipeline(Job(1, st))]
     bases = [payload[1] for kind, payload in items if kind == "eigen"]
+    ops = [payload[0] for kind, payload in items if kind == "eigen"]
+    assert ops[0] is not None and all(o is None for o in ops[1:])
     assert len(bases) >= 2 and bases[-1].k == 150
     assert all(b.k < 150 for b in bases[:-1])
     for partial in bases[:-1]:  # each partial basis is the start of the full one
