@@ -44,6 +44,11 @@ class SpectrumPanel(QWidget):
         self._markers: list = []
         self._backgrounds: list = []
         self.canvas.mpl_connect("draw_event", self._on_draw)
+        # Draw once now, while the window is being built: matplotlib's first draw
+        # (font look-ups and caches) takes half a second and would otherwise stall
+        # the first interaction.
+        self.show_spectrum(np.zeros(2), np.ones(2), 1, "the chosen field")
+        self.canvas.draw()
 
     def show_spectrum(self, eigenvalues: np.ndarray, coefficients: np.ndarray, k: int,
                       field_label: str) -> None:
