@@ -33,6 +33,7 @@ from PySide6.QtWidgets import (
 )
 from superqt.utils import qdebounced
 
+from lbcore.analysis import field_values
 from lbcore.spectral import dna_distance, project, reconstruct, shape_dna
 
 from .controls import FIELD_NAMES, ControlPanel
@@ -297,11 +298,7 @@ class MainWindow(QMainWindow):
     # -- showing ----------------------------------------------------------------------
     def field_values(self, name: str) -> np.ndarray:
         """A per-vertex field of the surface on screen."""
-        if name == "gaussian":
-            return self.curvature.gaussian
-        if name == "mean":
-            return self.curvature.mean
-        return self.surface.fields["thickness"]
+        return field_values(self.surface, self.curvature, name)
 
     def _range(self, view: SurfaceView, values: np.ndarray, symmetric: bool = False):
         if self.lock_ranges and view.clim is not None:
@@ -343,14 +340,14 @@ class MainWindow(QMainWindow):
         coef = project(self.eigenbasis.vectors, self.operators.mass, self.field_values(name))
         self.spectrum.show_spectrum(self.eigenbasis.values, coef, self.shown.k,
                                     FIELD_NAMES[name])
-        self._show_distance()
+        self._show_distance(coef)
 
-    def _show_distance(self) -> None:
+    def _show_distance(self, coef: np.ndarray | None = None) -> None:
         if self.reference is None or self.eigenbasis is None:
             return
         name = self.shown.field
         try:
-            mine = self._dna(name)
+            mine = self._dna(name, coef)
             ref = self.reference[name]
             n = min(len(mine), len(ref))
             d = dna_distance(mine[:n], ref[:n])
@@ -360,8 +357,9 @@ class MainWindow(QMainWindow):
         except ValueError as exc:
             self.spectrum.show_distance(f"shape-DNA distance: {exc}")
 
-    def _dna(self, name: str) -> np.ndarray:
-        coef = project(self.eigenbasis.vectors, self.operators.mass, self.field_values(name))
+    def _dna(self, name: str, coef: np.ndarray | None = None) -> np.ndarray:
+        if coef is None:
+            coef = project(self.eigenbasis.vectors, self.operators.mass, self.field_values(name))
         return shape_dna(self.eigenbasis.values, coef)
 
     def _view_changed(self) -> None:

@@ -12,11 +12,11 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from .analysis import ERROR_RADIUS
-from .curvature import estimate_curvature, relative_rms
+from .curvature import CurvatureEstimate, estimate_curvature, relative_rms
 from .model import PRESETS, CorneaParams
-from .surface import model_surface
+from .surface import Surface, model_surface
 
-__all__ = ["AccuracyRow", "curvature_table", "format_markdown", "DEFAULT_METHODS"]
+__all__ = ["AccuracyRow", "measure", "curvature_table", "format_markdown", "DEFAULT_METHODS"]
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +34,42 @@ class AccuracyRow:
     gaussian_rel_rms: float
     mean_rel_rms: float
     seconds: float
+
+
+def measure(surface: Surface, snr_db: float | None,
+            methods: Iterable[tuple[str, dict]] = DEFAULT_METHODS,
+            ) -> list[tuple[AccuracyRow, CurvatureEstimate]]:
+    """Run each estimator on one model surface and measure it against the exact curvature.
+
+    Parameters
+    ----------
+    surface : Surface
+        A model surface (with ``*_exact`` fields).
+    snr_db : float or None
+        Its noise level, for the rows.
+    methods : (name, options) pairs for :func:`lbcore.curvature.estimate_curvature`.
+
+    Returns
+    -------
+    list of (AccuracyRow, CurvatureEstimate)
+        One per method, in order.
+    """
+    mask = surface.radius_mask(ERROR_RADIUS)
+    exact_k = surface.fields["gaussian_curvature_exact"]
+    exact_h = surface.fields["mean_curvature_exact"]
+    snr = snr_db
+    out = []
+    for name, options in methods:
+        t0 = time.perf_counter()
+        est = estimate_curvature(surface.vertices, surface.faces, name, **options)
+        dt = time.perf_counter() - t0
+        row = AccuracyRow(surface.n_vertices, snr, est.method,
+                          relative_rms(est.gaussian, exact_k, mask),
+                          relative_rms(est.mean, exact_h, mask), dt)
+        log.info("%d vertices, SNR %s, %s: K %.2f %%", row.n_vertices, snr, est.method,
+                 100 * row.gaussian_rel_rms)
+        out.append((row, est))
+    return out
 
 
 def curvature_table(
@@ -58,25 +94,9 @@ def curvature_table(
     list of AccuracyRow
     """
     p = params or PRESETS["A"]
-    rows = []
     methods = list(methods)
-    for grid in grids:
-        for snr in snrs:
-            s = model_surface(p, grid, snr, seed)
-            mask = s.radius_mask(ERROR_RADIUS)
-            for name, options in methods:
-                t0 = time.perf_counter()
-                est = estimate_curvature(s.vertices, s.faces, name, **options)
-                dt = time.perf_counter() - t0
-                rows.append(AccuracyRow(
-                    s.n_vertices, snr, est.method,
-                    relative_rms(est.gaussian, s.fields["gaussian_curvature_exact"], mask),
-                    relative_rms(est.mean, s.fields["mean_curvature_exact"], mask),
-                    dt,
-                ))
-                log.info("%d vertices, SNR %s, %s: K %.2f %%", s.n_vertices, snr, est.method,
-                         100 * rows[-1].gaussian_rel_rms)
-    return rows
+    return [row for grid in grids for snr in snrs
+            for row, _ in measure(model_surface(p, grid, snr, seed), snr, methods)]
 
 
 def format_markdown(rows: list[AccuracyRow]) -> str:

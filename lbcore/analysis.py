@@ -34,6 +34,7 @@ __all__ = [
     "build_surface",
     "analyze",
     "field_shape_dna",
+    "field_values",
     "load_npz",
     "ERROR_RADIUS",
 ]
@@ -113,6 +114,26 @@ def build_surface(settings: Settings) -> Surface:
     return surf
 
 
+def field_values(surface: Surface, curvature: CurvatureEstimate, name: str) -> np.ndarray:
+    """A per-vertex field, shape (n,), by short (``gaussian``) or full name.
+
+    Curvature comes from the estimate, anything else from the surface's fields.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
+    """
+    full = FIELDS.get(name, name)
+    if full == "gaussian_curvature":
+        return curvature.gaussian
+    if full == "mean_curvature":
+        return curvature.mean
+    if full in surface.fields:
+        return surface.fields[full]
+    raise ValueError(f"unknown field {name!r}; allowed: {', '.join(FIELDS)}")
+
+
 def field_shape_dna(
     eigenbasis: Eigenbasis,
     mass: np.ndarray,
@@ -161,14 +182,7 @@ class Analysis:
         ValueError
             For an unknown name.
         """
-        full = FIELDS.get(name, name)
-        if full == "gaussian_curvature":
-            return self.curvature.gaussian
-        if full == "mean_curvature":
-            return self.curvature.mean
-        if full in self.surface.fields:
-            return self.surface.fields[full]
-        raise ValueError(f"unknown field {name!r}; allowed: {', '.join(FIELDS)}")
+        return field_values(self.surface, self.curvature, name)
 
     @cached_property
     def _coordinate_coefficients(self) -> np.ndarray:

@@ -173,7 +173,7 @@ def block_lanczos(
             w -= active @ h2
             h += h2
         proj[:cur, applied:done] = h
-        if cur + b > limit + b or cur >= n:
+        if cur > limit or cur >= n:
             raise RuntimeError(f"block Lanczos did not converge {k} pairs in a basis of {cur}")
         qn, r = _orthonormal_block(w, active, rng)
         basis[:, cur:cur + b] = qn

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .accuracy import AccuracyRow
-from .analysis import ERROR_RADIUS, FIELDS, Settings, analyze, build_surface
-from .curvature import estimate_curvature, relative_rms
+from .accuracy import DEFAULT_METHODS, measure
+from .analysis import FIELDS, Settings, analyze, build_surface
+from .curvature import estimate_curvature
 from .model import PRESETS, CorneaParams, evaluate
 
 __all__ = ["FigureOptions", "FIGURES", "make_figures", "Progress"]
@@ -167,19 +167,12 @@ def figure_1(out: Path, opt: FigureOptions) -> list[Path]:
 def _fig2_cell(args: tuple) -> dict:
     params, grid, snr, seed = args
     s = build_surface(Settings(params=params, grid=grid, snr_db=snr, seed=seed))
-    mask = s.radius_mask(ERROR_RADIUS)
-    exact_k = s.fields["gaussian_curvature_exact"]
-    exact_h = s.fields["mean_curvature_exact"]
-    rows, maps = [], {}
-    for name in ("jet", "edge", "igl"):
-        e = estimate_curvature(s.vertices, s.faces, name)
-        rows.append(AccuracyRow(s.n_vertices, snr, e.method,
-                                relative_rms(e.gaussian, exact_k, mask),
-                                relative_rms(e.mean, exact_h, mask), 0.0))
-        if name in ("jet", "edge"):
-            maps[name] = e.gaussian
-    return {"grid": grid, "snr": snr, "rows": rows, "maps": maps, "exact": exact_k,
-            "vertices": s.vertices, "faces": s.faces}
+    results = measure(s, snr, DEFAULT_METHODS)
+    maps = {name: est.gaussian for (name, _), (_, est) in zip(DEFAULT_METHODS, results,
+                                                               strict=True)}
+    return {"grid": grid, "snr": snr, "rows": [row for row, _ in results], "maps": maps,
+            "exact": s.fields["gaussian_curvature_exact"], "vertices": s.vertices,
+            "faces": s.faces}
 
 
 PAPER_FIG2_READING = {
