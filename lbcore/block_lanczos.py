@@ -42,7 +42,9 @@ def _cholesky_qr(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         d = np.abs(np.diag(r))
         if d.min() <= 1e-7 * d.max():
             return None
-        q = sla.solve_triangular(r, q.T, trans="T", lower=False, check_finite=False).T
+        # q r⁻¹ as one product with the small inverse: a triangular solve with n
+        # right-hand sides runs many times slower than a GEMM here.
+        q = q @ sla.solve_triangular(r, np.eye(r.shape[0]), lower=False, check_finite=False)
         r_total = r @ r_total
     return q, r_total
 
