@@ -7,11 +7,14 @@ the GUI. See :mod:`app.worker` for the GUI side.
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from lbcore.analysis import build_surface
 from lbcore.curvature import estimate_curvature
@@ -20,11 +23,14 @@ from lbcore.operators import assemble
 
 from .state import ViewerState
 
-__all__ = ["Job", "pipeline", "serve"]
+__all__ = ["Job", "pipeline", "serve", "send_item", "receive_items"]
 
 log = logging.getLogger(__name__)
 
-
+# Eigenvectors cross the pipe in pieces of about this many bytes: unpickling holds
+# the GIL, and one 45,225 × 300 basis in one piece would freeze the window ~60 ms.
+CHUNK_BYTES = 2 * 2**20
+ENGINE_NICENESS = 10
 
 @dataclass(frozen=True)
 class Job:
@@ -124,6 +130,12 @@ def serve(conn) -> None:
     A ``None`` job ends the process. Between stages, a newer job waiting in the
     pipe replaces the current one.
     """
+    # Yield the cores to the window: the GUI thread needs a few tens of milliseconds
+    # at a time and would otherwise wait behind the eigensolver's BLAS threads.
+    try:
+        os.nice(ENGINE_NICENESS)
+    except (AttributeError, OSError):  # not on every platform
+        pass
     pending: Job | None = None
     while True:
         job = pending if pending is not None else conn.recv()
@@ -131,7 +143,7 @@ def serve(conn) -> None:
         if job is None:
             return
         for item in pipeline(job):
-            conn.send(item)
+            send_item(conn, item)
             if conn.poll():
                 newer = conn.recv()
                 while conn.poll():
@@ -140,3 +152,49 @@ def serve(conn) -> None:
                     return
                 pending = newer
                 break
+
+
+def send_item(conn, item: tuple[str, int, object]) -> None:
+    """Send one pipeline item; an eigenbasis goes as a header and column pieces."""
+    kind, generation, payload = item
+    if kind != "eigen":
+        conn.send(item)
+        return
+    ops, basis = payload
+    vectors = basis.vectors
+    head = replace(basis, vectors=np.empty((vectors.shape[0], 0)))
+    conn.send(("eigen-head", generation, (ops, head, vectors.shape)))
+    step = max(1, CHUNK_BYTES // max(1, 8 * vectors.shape[0]))
+    for start in range(0, vectors.shape[1], step):
+        conn.send(("eigen-part", generation, np.ascontiguousarray(vectors[:, start:start + step])))
+
+
+def receive_items(conn) -> Iterator[tuple[str, int, object]]:
+    """What :func:`serve` sends, pieces put back together; ``("exit", 0, None)`` at the end."""
+    building = None  # (generation, ops, head, vectors, columns filled)
+    while True:
+        try:
+            kind, generation, payload = conn.recv()
+        except (EOFError, OSError):
+            yield ("exit", 0, None)
+            return
+        if kind == "eigen-head":
+            ops, head, shape = payload
+            building = [generation, ops, head, np.empty(shape), 0]
+            if shape[1] == 0:
+                kind, payload = "eigen-part", np.empty((shape[0], 0))
+            else:
+                continue
+        if kind == "eigen-part":
+            if building is None or building[0] != generation:
+                continue  # a piece of a basis whose header was not seen
+            done = building[4]
+            building[3][:, done:done + payload.shape[1]] = payload
+            building[4] = done + payload.shape[1]
+            if building[4] < building[3].shape[1]:
+                continue
+            gen, ops, head, vectors, _ = building
+            building = None
+            yield ("eigen", gen, (ops, replace(head, vectors=vectors)))
+            continue
+        yield (kind, generation, payload)

@@ -1,14 +1,102 @@
-"""The spectrum panel: eigenvalues and |f̂| against mode index, k marked, pinned distance."""
+"""The spectrum panel: eigenvalues and |f̂| against mode index, k marked, pinned distance.
+
+Each plot has a canvas of its own, so a new eigenbasis costs two short redraws
+(which the window runs in separate event-loop turns) rather than one long one.
+Artists are made once; an update sets their data. The k marker is blitted over
+a cached background, so moving it never redraws a plot.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
 from matplotlib.figure import Figure
-from PySide6.QtCore import Signal
-from PySide6.QtWidgets import QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
+from matplotlib.ticker import LogFormatter, LogLocator, MaxNLocator, NullFormatter
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtWidgets import (
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QSizePolicy,
+    QVBoxLayout,
+    QWidget,
+)
 
-__all__ = ["SpectrumPanel"]
+__all__ = ["SpectrumPanel", "SpectrumPlot"]
+
+
+class SpectrumPlot(QWidget):
+    """One titled plot of values against mode index, with a blitted k marker.
+
+    Parameters
+    ----------
+    title : str
+        Shown above the plot (a Qt label: placing a matplotlib title measures
+        every tick label, a fifth of each redraw).
+    ylabel : str
+        The y-axis label, with units.
+    color : str
+        The points' colour.
+    log : bool
+        Logarithmic y axis (with plain "1e-05" labels; mathtext labels double the
+        time of a redraw).
+    """
+
+    def __init__(self, title: str, ylabel: str, color: str, log: bool = False,
+                 parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.title = QLabel(title)
+        self.title.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.title.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
+        # A fixed layout: the constrained layout engine costs ~100 ms on every draw.
+        self.figure = Figure(figsize=(2.5, 2.3), dpi=90)
+        self.figure.subplots_adjust(left=0.17, right=0.98, bottom=0.22, top=0.96)
+        self.canvas = FigureCanvasQTAgg(self.figure)
+        self.ax = self.figure.add_subplot(1, 1, 1)
+        ax = self.ax
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("mode i", fontsize=8)
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.tick_params(labelsize=8)
+        ax.xaxis.set_major_locator(MaxNLocator(6))
+        if log:
+            ax.set_yscale("log")
+            ax.yaxis.set_major_locator(LogLocator(numticks=5))
+            ax.yaxis.set_major_formatter(LogFormatter(labelOnlyBase=True))
+            ax.yaxis.set_minor_formatter(NullFormatter())
+        else:
+            ax.yaxis.set_major_locator(MaxNLocator(4))
+        (self.points,) = ax.plot([], [], ".", ms=2.5, color=color)
+        self.marker = ax.axvline(0.5, color="tab:red", lw=1, animated=True)
+        self._background = None
+        self.canvas.mpl_connect("draw_event", self._on_draw)
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.addWidget(self.title)
+        layout.addWidget(self.canvas, 1)
+
+    def set_data(self, x: np.ndarray, y: np.ndarray, k: int) -> None:
+        """New points and marker, drawn at once (20–40 ms on this machine)."""
+        self.points.set_data(x, y)
+        self.ax.relim()
+        self.ax.autoscale_view()
+        self.marker.set_xdata([k - 0.5, k - 0.5])
+        self.canvas.draw()
+
+    def _on_draw(self, _event) -> None:
+        # Inside a draw: keep the plot without the marker, then add the marker to the
+        # picture being drawn (no blit here, that would repaint recursively).
+        self._background = self.canvas.copy_from_bbox(self.ax.bbox)
+        self.ax.draw_artist(self.marker)
+
+    def move_marker(self, k: int) -> None:
+        """Move the k marker without redrawing the plot."""
+        self.marker.set_xdata([k - 0.5, k - 0.5])
+        if self._background is None:
+            return
+        self.canvas.restore_region(self._background)
+        self.ax.draw_artist(self.marker)
+        self.canvas.blit(self.ax.bbox)
 
 
 class SpectrumPanel(QWidget):
@@ -23,85 +111,55 @@ class SpectrumPanel(QWidget):
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
-        # A fixed layout: the constrained layout engine costs ~100 ms on every draw.
-        self.figure = Figure(figsize=(5, 2.6), dpi=90)
-        self.figure.subplots_adjust(left=0.08, right=0.99, bottom=0.2, top=0.88, wspace=0.28)
-        self.canvas = FigureCanvasQTAgg(self.figure)
-        self.ax_lam = self.figure.add_subplot(1, 2, 1)
-        self.ax_coef = self.figure.add_subplot(1, 2, 2)
+        self.eigenvalues = SpectrumPlot("eigenvalues", "λ_i (1/mm²)", "tab:blue")
+        self.coefficients = SpectrumPlot("spectrum", "|f̂_i|", "tab:orange", log=True)
+        self.plots = (self.eigenvalues, self.coefficients)
         self.pin = QPushButton("Pin as reference")
         self.unpin = QPushButton("Clear")
         self.distance = QLabel("shape-DNA distance: pin a reference")
+        plots = QHBoxLayout()
+        for plot in self.plots:
+            plots.addWidget(plot, 1)
         row = QHBoxLayout()
         row.addWidget(self.pin)
         row.addWidget(self.unpin)
         row.addWidget(self.distance, 1)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
-        layout.addWidget(self.canvas, 1)
+        layout.addLayout(plots, 1)
         layout.addLayout(row)
         self.pin.clicked.connect(self.pin_requested)
-        self._markers: list = []
-        self._backgrounds: list = []
-        self.canvas.mpl_connect("draw_event", self._on_draw)
         # Draw once now, while the window is being built: matplotlib's first draw
         # (font look-ups and caches) takes half a second and would otherwise stall
         # the first interaction.
         self.show_spectrum(np.zeros(2), np.ones(2), 1, "the chosen field")
-        self.canvas.draw()
 
     def show_spectrum(self, eigenvalues: np.ndarray, coefficients: np.ndarray, k: int,
                       field_label: str) -> None:
-        """Redraw both plots; ``coefficients`` includes φ0's at index 0."""
-        idx = np.arange(len(eigenvalues))
-        for ax in (self.ax_lam, self.ax_coef):
-            ax.clear()
-            ax.grid(alpha=0.3)
-        self.ax_lam.plot(idx, eigenvalues, ".", ms=2.5, color="tab:blue")
-        self.ax_lam.set_xlabel("mode i")
-        self.ax_lam.set_ylabel("λ_i (1/mm²)")
-        self.ax_lam.set_title("eigenvalues", fontsize=9)
-        mag = np.abs(coefficients[1:])
-        self.ax_coef.semilogy(idx[1:], np.maximum(mag, 1e-18), ".", ms=2.5, color="tab:orange")
-        self.ax_coef.set_xlabel("mode i")
-        self.ax_coef.set_ylabel("|f̂_i|")
-        self.ax_coef.set_title(f"spectrum of {field_label} (|f̂_0| = {abs(coefficients[0]):.3g})",
-                               fontsize=9)
-        # The k markers are animated: drawn over a cached background (blitting), so
-        # moving them does not redraw the plots.
-        self._markers = [ax.axvline(k - 0.5, color="tab:red", lw=1, animated=True)
-                         for ax in (self.ax_lam, self.ax_coef)]
-        for ax in (self.ax_lam, self.ax_coef):
-            ax.tick_params(labelsize=8)
-        self.canvas.draw_idle()
+        """New data for both plots; ``coefficients`` includes φ0's at index 0."""
+        self.show_eigenvalues(eigenvalues, k)
+        self.show_coefficients(coefficients, k, field_label)
 
-    def _on_draw(self, _event) -> None:
-        # Inside a draw: keep the plots without the markers, then add the markers to the
-        # picture being drawn (no blit here, that would repaint recursively).
-        self._backgrounds = [self.canvas.copy_from_bbox(ax.bbox)
-                             for ax in (self.ax_lam, self.ax_coef)]
-        for ax, line in zip((self.ax_lam, self.ax_coef), self._markers, strict=False):
-            ax.draw_artist(line)
+    def show_eigenvalues(self, eigenvalues: np.ndarray, k: int) -> None:
+        """New eigenvalues, shape (n,), 1/mm²."""
+        self.eigenvalues.set_data(np.arange(len(eigenvalues)), eigenvalues, k)
 
-    def _blit_markers(self) -> None:
-        if len(self._backgrounds) != len(self._markers) or not self._markers:
-            return
-        for ax, bg, line in zip((self.ax_lam, self.ax_coef), self._backgrounds, self._markers,
-                                strict=True):
-            self.canvas.restore_region(bg)
-            ax.draw_artist(line)
-            self.canvas.blit(ax.bbox)
+    def show_coefficients(self, coefficients: np.ndarray, k: int, field_label: str) -> None:
+        """New |f̂_i| for i ≥ 1 (``coefficients`` includes φ0's at index 0)."""
+        idx = np.arange(1, len(coefficients))
+        self.coefficients.set_data(idx, np.maximum(np.abs(coefficients[1:]), 1e-18), k)
+        self.coefficients.title.setText(
+            f"spectrum of {field_label} (|f̂₀| = {abs(coefficients[0]):.3g})")
 
     def move_marker(self, k: int) -> None:
-        """Move the k marker without redrawing the plots."""
-        for line in self._markers:
-            line.set_xdata([k - 0.5, k - 0.5])
-        self._blit_markers()
+        """Move the k marker on both plots without redrawing them."""
+        for plot in self.plots:
+            plot.move_marker(k)
 
     @property
     def marker_position(self) -> float | None:
-        """Where the k marker stands (mode index − 0.5), or ``None`` before any data."""
-        return float(self._markers[0].get_xdata()[0]) if self._markers else None
+        """Where the k marker stands (mode index − 0.5)."""
+        return float(self.eigenvalues.marker.get_xdata()[0])
 
     def show_distance(self, text: str) -> None:
         """Show the distance line."""

@@ -2,7 +2,8 @@
 
 Each view owns one ``QtInteractor`` and one actor, built once; later updates
 replace the points and scalars in place. The actor is rebuilt only when the
-topology changes (a new mesh density). The views share one camera.
+topology changes (a new mesh density). The views share one camera. Renders go
+through a :class:`~app.turns.TurnQueue`: one view per event-loop turn.
 """
 
 from __future__ import annotations
@@ -10,8 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
+from PySide6.QtWidgets import QLabel, QSizePolicy, QVBoxLayout, QWidget
 from pyvistaqt import QtInteractor
+
+from .turns import TurnQueue
 
 __all__ = ["SurfaceView", "robust_range"]
 
@@ -38,11 +41,15 @@ class SurfaceView(QWidget):
     picked = Signal(int)
 
     def __init__(self, title: str, label: str, cmap: str = "viridis",
-                 parent: QWidget | None = None) -> None:
+                 turns: TurnQueue | None = None, parent: QWidget | None = None) -> None:
         super().__init__(parent)
+        self.turns = turns
         self.title = QLabel(title)
         self.title.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.title.setStyleSheet("font-weight: bold;")
+        # A longer title must not resize the 3-D view below it (a resize reallocates
+        # the render window's buffers and makes the next render several times slower).
+        self.title.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
         # One sample per pixel: multisampling costs more than it shows on software GL.
         self.plotter = QtInteractor(self, auto_update=False, off_screen=False, multi_samples=1)
         self.plotter.set_background("white")
@@ -94,6 +101,19 @@ class SurfaceView(QWidget):
             if clim is not None and clim != self.clim:
                 self.clim = clim
                 self.actor.mapper.scalar_range = clim
+        self.request_render()
+
+    def request_render(self) -> None:
+        """Render in a turn of its own (at once without a :class:`TurnQueue`)."""
+        if self.turns is None:
+            self.plotter.render()
+        else:
+            self.turns.add(("render", id(self)), self.render_now)
+
+    def render_now(self) -> None:
+        """Render at once (and drop a render that was waiting)."""
+        if self.turns is not None:
+            self.turns.discard(("render", id(self)))
         self.plotter.render()
 
     def _build(self) -> None:
@@ -119,4 +139,6 @@ class SurfaceView(QWidget):
 
     def close_view(self) -> None:
         """Close the render window (stops its timers)."""
+        if self.turns is not None:
+            self.turns.discard(("render", id(self)))
         self.plotter.close()

@@ -39,6 +39,7 @@ from lbcore.spectral import dna_distance, project, reconstruct, shape_dna
 from .controls import FIELD_NAMES, ControlPanel
 from .spectrum import SpectrumPanel
 from .state import VIEWER_PRESETS, ViewerState, load_session, save_session
+from .turns import TurnQueue
 from .views import SurfaceView, robust_range
 from .worker import Runner
 
@@ -113,11 +114,17 @@ class MainWindow(QMainWindow):
         scroll.setWidgetResizable(True)
         scroll.setMinimumWidth(360)
 
+        # Renders, the spectrum's redraw and view changes each get a turn of the
+        # event loop of their own (see app.turns).
+        self.turns = TurnQueue(self)
+        self.turns.failed.connect(self._failed)
         self.views = [
-            SurfaceView("(a) mesh: elevation", "z (mm)", "viridis"),
-            SurfaceView("(b) Gaussian curvature", FIELD_UNITS["gaussian"], "viridis"),
-            SurfaceView("(c) mean curvature", FIELD_UNITS["mean"], "plasma"),
-            SurfaceView("(d) reconstruction: distance to the surface", "Δ (µm)", "inferno"),
+            SurfaceView("(a) mesh: elevation", "z (mm)", "viridis", self.turns),
+            SurfaceView("(b) Gaussian curvature", FIELD_UNITS["gaussian"], "viridis",
+                        self.turns),
+            SurfaceView("(c) mean curvature", FIELD_UNITS["mean"], "plasma", self.turns),
+            SurfaceView("(d) reconstruction: distance to the surface", "Δ (µm)", "inferno",
+                        self.turns),
         ]
         grid = QWidget()
         gl = QGridLayout(grid)
@@ -201,7 +208,7 @@ class MainWindow(QMainWindow):
         self.active_view = source
         for j, v in enumerate(self.views):
             if j != source:
-                v.plotter.render()
+                v.request_render()
 
     def reset_camera(self) -> None:
         """Frame the surface again, in the current 3-D or top view."""
@@ -215,7 +222,7 @@ class MainWindow(QMainWindow):
         p.reset_camera()
         p.camera.zoom(1.35)
         for v in self.views:
-            v.plotter.render()
+            v.request_render()
 
     def set_top_view(self, on: bool) -> None:
         """Switch between a 3-D view and a map seen from +z."""
@@ -288,12 +295,16 @@ class MainWindow(QMainWindow):
             self._coords = project(self.eigenbasis.vectors, self.operators.mass,
                                    self.surface.vertices)
             self._show_reconstruction()
-            self._show_spectrum()
+            self.turns.add("spectrum", self._show_spectrum)
         elif kind == "done":
-            self.statusBar().showMessage(
-                f"ready: {self.surface.n_vertices:,} vertices, {self.eigenbasis.k} modes, "
-                f"{self.curvature.method}, {payload:.1f} s")
-            self.computed.emit()
+            # After the renders and the redraw still waiting: ``computed`` means shown.
+            self.turns.add("done", lambda seconds=payload: self._done(seconds))
+
+    def _done(self, seconds: float) -> None:
+        self.statusBar().showMessage(
+            f"ready: {self.surface.n_vertices:,} vertices, {self.eigenbasis.k} modes, "
+            f"{self.curvature.method}, {seconds:.1f} s")
+        self.computed.emit()
 
     # -- showing ----------------------------------------------------------------------
     def field_values(self, name: str) -> np.ndarray:
@@ -318,7 +329,8 @@ class MainWindow(QMainWindow):
         values = self.field_values(name)
         self.views[2].show_surface(v, f, values, self._range(self.views[2], values))
 
-    def _show_reconstruction(self) -> None:
+    def _show_reconstruction(self, now: bool = False) -> None:
+        """Update view (d) for the current k; ``now`` renders it in this turn."""
         if self.eigenbasis is None or self._coords is None:
             return
         k = min(self.shown.k, self.eigenbasis.k)
@@ -332,15 +344,23 @@ class MainWindow(QMainWindow):
         clim = view.clim if (self.lock_ranges and view.clim) else (0.0, max(
             float(np.percentile(dist, 99.5)), 1e-3))
         view.show_surface(rec, self.surface.faces, dist, clim)
+        if now:
+            view.render_now()
 
-    def _show_spectrum(self) -> None:
+    def _show_spectrum(self, eigenvalues: bool = True) -> None:
+        """The chosen field's spectrum now, the eigenvalue plot in a later turn."""
         if self.eigenbasis is None or self.shown is None:
             return
         name = self.shown.field
         coef = project(self.eigenbasis.vectors, self.operators.mass, self.field_values(name))
-        self.spectrum.show_spectrum(self.eigenbasis.values, coef, self.shown.k,
-                                    FIELD_NAMES[name])
+        self.spectrum.show_coefficients(coef, self.shown.k, FIELD_NAMES[name])
         self._show_distance(coef)
+        if eigenvalues:
+            self.turns.add("eigenvalues", self._show_eigenvalues)
+
+    def _show_eigenvalues(self) -> None:
+        if self.eigenbasis is not None and self.shown is not None:
+            self.spectrum.show_eigenvalues(self.eigenbasis.values, self.shown.k)
 
     def _show_distance(self, coef: np.ndarray | None = None) -> None:
         if self.reference is None or self.eigenbasis is None:
@@ -363,6 +383,10 @@ class MainWindow(QMainWindow):
         return shape_dna(self.eigenbasis.values, coef)
 
     def _view_changed(self) -> None:
+        # Slider moves that arrive within one turn are shown once.
+        self.turns.add("view", self._apply_view_change)
+
+    def _apply_view_change(self) -> None:
         try:
             st = self.current_state()
         except ValueError as exc:
@@ -372,12 +396,12 @@ class MainWindow(QMainWindow):
             return
         field_changed = st.field != self.shown.field
         self.shown = replace(self.shown, k=st.k, field=st.field)
+        self._show_reconstruction(now=True)  # what the user is looking at, first
         if field_changed:
             self._show_fields()
-            self._show_spectrum()
+            self.turns.add("spectrum", lambda: self._show_spectrum(eigenvalues=False))
         else:
-            self.spectrum.move_marker(self.shown.k)
-        self._show_reconstruction()
+            self.turns.add("marker", lambda: self.spectrum.move_marker(self.shown.k))
 
     # -- reference, picking, presets --------------------------------------------------
     def pin_reference(self) -> None:
@@ -487,6 +511,7 @@ class MainWindow(QMainWindow):
         ValueError
             If the file cannot be written.
         """
+        self.turns.flush()
         if what == "active":
             img = self.views[self.active_view].image(scale, transparent)
         else:
@@ -510,6 +535,7 @@ class MainWindow(QMainWindow):
         ValueError
             If the file cannot be written.
         """
+        self.turns.flush()
         pixmap = self.grab()
         painter = QPainter(pixmap)
         for v in self.views:
@@ -529,6 +555,7 @@ class MainWindow(QMainWindow):
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt's name
         """Stop the worker and close the render windows before the window goes."""
         self.runner.wait(500)
+        self.turns.clear()
         for v in self.views:
             v.close_view()
         super().closeEvent(event)

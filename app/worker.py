@@ -22,7 +22,7 @@ from collections.abc import Iterator
 from PySide6.QtCore import QObject, Signal
 from superqt.utils import thread_worker
 
-from .engine import Job, pipeline, serve
+from .engine import Job, pipeline, receive_items, serve
 from .state import ViewerState
 
 __all__ = ["Runner"]
@@ -32,13 +32,7 @@ log = logging.getLogger(__name__)
 
 def _listen(conn) -> Iterator[tuple[str, int, object]]:
     """Yield whatever the engine process sends; ``("exit", 0, None)`` when it is gone."""
-    while True:
-        try:
-            item = conn.recv()
-        except (EOFError, OSError):
-            yield ("exit", 0, None)
-            return
-        yield item
+    yield from receive_items(conn)
 
 
 class Runner(QObject):

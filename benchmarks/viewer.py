@@ -62,17 +62,39 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
     w.controls.sliders["h0"].setValue(0.3)  # debounced 150 ms, then the worker runs
     wait_for(app, lambda: done["n"] >= 2)
     timer.stop()
-    # k changes: the reconstruction from the stored eigenbasis
-    ks = [5, 50, 150, 300 if kmax >= 300 else kmax, 100]
+    geometry_gaps = list(gaps)
+    # k changes: from the slider's move to view (d) rendered with the new k, and the
+    # longest gap of the 10 ms timer meanwhile (the marker is moved in a later turn)
+    view = w.views[3]
+    rendered = {}
+    original = view.render_now
+
+    def render_now():
+        original()
+        rendered["t"] = time.perf_counter()
+
+    view.render_now = render_now
+    ks = [5, 50, 150, 300 if kmax >= 300 else kmax, 100, 7, 200, 30, 250, 100]
     times = []
+    gaps.clear()
+    last["t"] = clock.elapsed()
+    timer.start()
     for k in ks:
+        rendered.clear()
         t = time.perf_counter()
         w.controls.k.setValue(k)
-        app.processEvents()
-        times.append(time.perf_counter() - t)
+        wait_for(app, lambda: "t" in rendered and len(w.turns) == 0)
+        times.append(rendered["t"] - t)
+        pause = time.perf_counter()
+        while time.perf_counter() - pause < 0.05:
+            app.processEvents()
+            time.sleep(0.001)  # PySide6 on Python 3.11 leaks a reference to None per call
+    timer.stop()
+    k_gaps = list(gaps)
     w.close()
     return {
-        "max_gap_ms": float(max(gaps) - 10.0),
+        "max_gap_ms": float(max(geometry_gaps) - 10.0),
+        "k_gap_ms": float(max(k_gaps) - 10.0),
         "curvature_s": stamps["curvature"] - t0,
         "first_reconstruction_s": stamps["eigen"] - t0,
         "reconstruction_s": stamps["last eigen"] - t0,
@@ -88,14 +110,14 @@ def main() -> None:
     args = ap.parse_args()
     app = QApplication.instance() or QApplication([])
     print("| vertices | modes | worst GUI stall ms | curvature shown s | first modes shown s "
-          "| all modes shown s | k change ms (median / max) |")
-    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+          "| all modes shown s | k change ms (median / max) | worst stall during k changes ms |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for d in (int(x) for x in args.densities.split(",")):
         r = measure(app, d, args.kmax)
         print(f"| {d:,} | {args.kmax} | {r['max_gap_ms']:.0f} | {r['curvature_s']:.2f} | "
               f"{r['first_reconstruction_s']:.2f} | {r['reconstruction_s']:.2f} | "
               f"{r['k_change_ms']:.0f} / "
-              f"{r['k_change_max_ms']:.0f} |", flush=True)
+              f"{r['k_change_max_ms']:.0f} | {r['k_gap_ms']:.0f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -180,6 +180,7 @@ def test_memory_stays_flat_over_200_updates(window, qtbot):
     for i in range(200):
         window.controls.k.setValue(1 + i % 60)
         window._show_fields()
+        window.turns.flush()  # every update rendered
     qtbot.wait(10)
     grown = (proc.memory_info().rss - start) / 2**20
     assert grown < 40, f"{grown:.1f} MiB"
