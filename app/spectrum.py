@@ -2,8 +2,11 @@
 
 Each plot has a canvas of its own, so a new eigenbasis costs two short redraws
 (which the window runs in separate event-loop turns) rather than one long one.
-Artists are made once; an update sets their data. The k marker is blitted over
-a cached background, so moving it never redraws a plot.
+Artists are made once. The points and the k marker are animated: drawn over a
+cached background (axes, ticks, labels) and blitted, so new points or a moved
+marker cost a few milliseconds. The axes are redrawn only when their limits
+change, and the limits are rounded outwards to steps (the mode count, a nice
+number, a decade) so that the partial bases of one computation rarely move them.
 """
 
 from __future__ import annotations
@@ -66,8 +69,10 @@ class SpectrumPlot(QWidget):
             ax.yaxis.set_minor_formatter(NullFormatter())
         else:
             ax.yaxis.set_major_locator(MaxNLocator(4))
-        (self.points,) = ax.plot([], [], ".", ms=2.5, color=color)
+        self.log = log
+        (self.points,) = ax.plot([], [], ".", ms=2.5, color=color, animated=True)
         self.marker = ax.axvline(0.5, color="tab:red", lw=1, animated=True)
+        self._limits: tuple | None = None
         self._background = None
         self.canvas.mpl_connect("draw_event", self._on_draw)
         layout = QVBoxLayout(self)
@@ -75,28 +80,82 @@ class SpectrumPlot(QWidget):
         layout.addWidget(self.title)
         layout.addWidget(self.canvas, 1)
 
-    def set_data(self, x: np.ndarray, y: np.ndarray, k: int) -> None:
-        """New points and marker, drawn at once (20–40 ms on this machine)."""
+    def set_data(self, x: np.ndarray, y: np.ndarray, k: int, x_max: float | None = None,
+                 ) -> None:
+        """New points and marker, shown at once.
+
+        Parameters
+        ----------
+        x, y : ndarray, shape (n,)
+            The points (``y > 0`` on a log axis).
+        k : int
+            Where the marker goes (between modes ``k − 1`` and ``k``).
+        x_max : float, optional
+            The right end of the x axis (default: the largest ``x``).
+        """
         self.points.set_data(x, y)
-        self.ax.relim()
-        self.ax.autoscale_view()
         self.marker.set_xdata([k - 0.5, k - 0.5])
-        self.canvas.draw()
+        limits = self._limits_for(np.asarray(x, float), np.asarray(y, float), x_max)
+        if limits != self._limits or self._background is None:
+            self._limits = limits
+            self.ax.set_xlim(*limits[0])
+            self.ax.set_ylim(*limits[1])
+            self.canvas.draw()  # the axes change: a full redraw (20–40 ms)
+        else:
+            self._blit()
+
+    def _limits_for(self, x: np.ndarray, y: np.ndarray, x_max: float | None) -> tuple:
+        right = float(x_max if x_max is not None else (x.max() if x.size else 1.0))
+        right = max(right, 1.0)
+        xlim = (-0.02 * right, 1.02 * right)
+        if self.log:
+            good = y[np.isfinite(y) & (y > 0)]
+            lo, hi = (float(good.min()), float(good.max())) if good.size else (1e-3, 1.0)
+            return xlim, (10.0 ** np.floor(np.log10(lo)), 10.0 ** np.ceil(np.log10(hi) + 1e-9))
+        lo = min(0.0, float(y.min())) if y.size else 0.0
+        hi = float(y.max()) if y.size else 1.0
+        return xlim, (_nice_floor(lo), _nice_ceil(max(hi, lo + 1e-12)))
 
     def _on_draw(self, _event) -> None:
-        # Inside a draw: keep the plot without the marker, then add the marker to the
-        # picture being drawn (no blit here, that would repaint recursively).
+        # Inside a full draw: keep the axes without the animated artists, then add
+        # those to the picture being drawn (no blit here: it would repaint recursively).
         self._background = self.canvas.copy_from_bbox(self.ax.bbox)
+        self.ax.draw_artist(self.points)
         self.ax.draw_artist(self.marker)
+
+    def _blit(self) -> None:
+        if self._background is None:
+            return
+        self.canvas.restore_region(self._background)
+        self.ax.draw_artist(self.points)
+        self.ax.draw_artist(self.marker)
+        self.canvas.blit(self.ax.bbox)
 
     def move_marker(self, k: int) -> None:
         """Move the k marker without redrawing the plot."""
         self.marker.set_xdata([k - 0.5, k - 0.5])
-        if self._background is None:
-            return
-        self.canvas.restore_region(self._background)
-        self.ax.draw_artist(self.marker)
-        self.canvas.blit(self.ax.bbox)
+        self._blit()
+
+
+_STEPS = np.array([1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0])
+
+
+def _nice_ceil(value: float) -> float:
+    """The smallest of 1, 1.5, 2, 2.5, 3, 4, 5, 6, 8 × 10ⁿ at or above ``value``."""
+    if value <= 0:
+        return -_nice_floor(-value) if value < 0 else 0.0
+    scale = 10.0 ** np.floor(np.log10(value))
+    return float(scale * _STEPS[np.searchsorted(_STEPS, value / scale - 1e-12)])
+
+
+def _nice_floor(value: float) -> float:
+    """The largest nice number (see :func:`_nice_ceil`) at or below ``value``."""
+    if value >= 0:
+        if value == 0:
+            return 0.0
+        scale = 10.0 ** np.floor(np.log10(value))
+        return float(scale * _STEPS[np.searchsorted(_STEPS, value / scale + 1e-12) - 1])
+    return -_nice_ceil(-value)
 
 
 class SpectrumPanel(QWidget):
@@ -135,19 +194,21 @@ class SpectrumPanel(QWidget):
         self.show_spectrum(np.zeros(2), np.ones(2), 1, "the chosen field")
 
     def show_spectrum(self, eigenvalues: np.ndarray, coefficients: np.ndarray, k: int,
-                      field_label: str) -> None:
+                      field_label: str, modes: int | None = None) -> None:
         """New data for both plots; ``coefficients`` includes φ0's at index 0."""
-        self.show_eigenvalues(eigenvalues, k)
-        self.show_coefficients(coefficients, k, field_label)
+        self.show_eigenvalues(eigenvalues, k, modes)
+        self.show_coefficients(coefficients, k, field_label, modes)
 
-    def show_eigenvalues(self, eigenvalues: np.ndarray, k: int) -> None:
-        """New eigenvalues, shape (n,), 1/mm²."""
-        self.eigenvalues.set_data(np.arange(len(eigenvalues)), eigenvalues, k)
+    def show_eigenvalues(self, eigenvalues: np.ndarray, k: int, modes: int | None = None,
+                         ) -> None:
+        """New eigenvalues, shape (n,), 1/mm²; ``modes`` is where the x axis ends."""
+        self.eigenvalues.set_data(np.arange(len(eigenvalues)), eigenvalues, k, modes)
 
-    def show_coefficients(self, coefficients: np.ndarray, k: int, field_label: str) -> None:
+    def show_coefficients(self, coefficients: np.ndarray, k: int, field_label: str,
+                          modes: int | None = None) -> None:
         """New |f̂_i| for i ≥ 1 (``coefficients`` includes φ0's at index 0)."""
         idx = np.arange(1, len(coefficients))
-        self.coefficients.set_data(idx, np.maximum(np.abs(coefficients[1:]), 1e-18), k)
+        self.coefficients.set_data(idx, np.maximum(np.abs(coefficients[1:]), 1e-18), k, modes)
         self.coefficients.title.setText(
             f"spectrum of {field_label} (|f̂₀| = {abs(coefficients[0]):.3g})")
 

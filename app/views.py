@@ -1,22 +1,69 @@
 """The four 3-D views: mesh, Gaussian curvature, mean curvature/thickness, reconstruction.
 
-Each view owns one ``QtInteractor`` and one actor, built once; later updates
+Each view owns one pyvista plotter and one actor, built once; later updates
 replace the points and scalars in place. The actor is rebuilt only when the
 topology changes (a new mesh density). The views share one camera. Renders go
 through a :class:`~app.turns.TurnQueue`: one view per event-loop turn.
+
+Two ways to put a plotter on screen (``backend``):
+
+``native``
+    pyvistaqt's ``QtInteractor`` (a ``QOpenGLWidget``), the right choice on a GPU.
+``image``
+    :class:`~app.offscreen.OffscreenCanvas`: rendered off screen, shown as an
+    image. On software OpenGL this is several times cheaper per update, because
+    with no OpenGL widget in the window Qt no longer composes the whole window
+    through OpenGL on every repaint (see :mod:`app.offscreen`).
+
+``auto`` (the default) takes ``image`` when the OpenGL renderer is a software one
+(llvmpipe, softpipe, SwiftShader) and ``native`` otherwise; the environment
+variable ``LBVIEWER_VIEWS`` (``native`` / ``image``) overrides it.
 """
 
 from __future__ import annotations
+
+import functools
+import os
 
 import numpy as np
 import pyvista as pv
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import QLabel, QSizePolicy, QVBoxLayout, QWidget
-from pyvistaqt import QtInteractor
-
+from .offscreen import OffscreenCanvas
 from .turns import TurnQueue
 
-__all__ = ["SurfaceView", "robust_range"]
+__all__ = ["SurfaceView", "robust_range", "view_backend"]
+
+BACKENDS = ("native", "image")
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swiftshader", "software rasterizer")
+
+
+@functools.cache
+def _software_opengl() -> bool:
+    """Whether VTK's OpenGL renderer here is a software one (asked once, ~50 ms)."""
+    probe = pv.Plotter(off_screen=True, window_size=(8, 8))
+    try:
+        probe.ren_win.Render()
+        report = probe.ren_win.ReportCapabilities().lower()
+    finally:
+        probe.close()
+    return any(name in report for name in SOFTWARE_RENDERERS)
+
+
+def view_backend(requested: str = "auto") -> str:
+    """``native`` or ``image`` for ``requested`` (``auto``: see the module docstring).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name (also when it comes from ``LBVIEWER_VIEWS``).
+    """
+    choice = os.environ.get("LBVIEWER_VIEWS", "") or requested
+    if choice == "auto":
+        return "image" if _software_opengl() else "native"
+    if choice not in BACKENDS:
+        raise ValueError(f"unknown view backend {choice!r}; allowed: auto, native, image")
+    return choice
 
 
 def robust_range(values: np.ndarray, symmetric: bool = False) -> tuple[float, float]:
@@ -33,37 +80,68 @@ def robust_range(values: np.ndarray, symmetric: bool = False) -> tuple[float, fl
 class SurfaceView(QWidget):
     """A titled 3-D view of one scalar field on the mesh.
 
+    Parameters
+    ----------
+    title, label : str
+        The view's title and its colour bar's label (with units).
+    cmap : str
+        Matplotlib colour map.
+    turns : TurnQueue, optional
+        Where renders wait for a turn of their own (without one they run at once).
+    backend : {"auto", "native", "image"}
+        How the plotter reaches the screen (see the module docstring).
+
     Signals
     -------
     picked(int) : the index of a vertex the user picked (key P over the view).
+    interacted() : the user moved the camera in this view.
     """
 
     picked = Signal(int)
+    interacted = Signal()
 
     def __init__(self, title: str, label: str, cmap: str = "viridis",
-                 turns: TurnQueue | None = None, parent: QWidget | None = None) -> None:
+                 turns: TurnQueue | None = None, backend: str = "auto",
+                 parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.turns = turns
+        self.backend = view_backend(backend)
         self.title = QLabel(title)
         self.title.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.title.setStyleSheet("font-weight: bold;")
         # A longer title must not resize the 3-D view below it (a resize reallocates
         # the render window's buffers and makes the next render several times slower).
         self.title.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
-        # One sample per pixel: multisampling costs more than it shows on software GL.
-        self.plotter = QtInteractor(self, auto_update=False, off_screen=False, multi_samples=1)
+        if self.backend == "image":
+            self.canvas = OffscreenCanvas(self)
+            self.plotter = self.canvas.plotter
+            self.canvas.interacted.connect(self.interacted)
+            self.canvas.pick_requested.connect(self._on_pick)
+            widget = self.canvas
+        else:
+            from pyvistaqt import QtInteractor
+
+            # One sample per pixel: multisampling costs more than it shows on software GL.
+            self.canvas = None
+            self.plotter = QtInteractor(self, auto_update=False, off_screen=False,
+                                        multi_samples=1)
+            self.plotter.iren.add_observer("InteractionEvent", lambda *_: self.interacted.emit())
+            widget = self.plotter.interactor
+        self.widget = widget
         self.plotter.set_background("white")
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
         layout.addWidget(self.title)
-        layout.addWidget(self.plotter.interactor, 1)
+        layout.addWidget(widget, 1)
         self.label = label
         self.cmap = cmap
         self.mesh: pv.PolyData | None = None
         self.clim: tuple[float, float] | None = None
         self.actor = None
-        self.plotter.enable_point_picking(self._on_pick, show_message=False, show_point=False,
-                                          use_picker=True, pickable_window=False)
+        if self.canvas is None:
+            self.plotter.enable_point_picking(self._on_pick, show_message=False,
+                                              show_point=False, use_picker=True,
+                                              pickable_window=False)
 
     def _on_pick(self, *args) -> None:
         if self.mesh is None:
@@ -114,7 +192,10 @@ class SurfaceView(QWidget):
         """Render at once (and drop a render that was waiting)."""
         if self.turns is not None:
             self.turns.discard(("render", id(self)))
-        self.plotter.render()
+        if self.canvas is not None:
+            self.canvas.refresh()
+        else:
+            self.plotter.render()
 
     def _build(self) -> None:
         self.plotter.remove_actor("surface", render=False)
@@ -141,4 +222,7 @@ class SurfaceView(QWidget):
         """Close the render window (stops its timers)."""
         if self.turns is not None:
             self.turns.discard(("render", id(self)))
-        self.plotter.close()
+        if self.canvas is not None:
+            self.canvas.close()
+        else:
+            self.plotter.close()

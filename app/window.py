@@ -201,8 +201,7 @@ class MainWindow(QMainWindow):
         for v in self.views[1:]:
             v.plotter.camera = first.camera
         for i, v in enumerate(self.views):
-            v.plotter.iren.add_observer("InteractionEvent",
-                                        lambda *_, i=i: self._camera_moved(i))
+            v.interacted.connect(lambda i=i: self._camera_moved(i))
 
     def _camera_moved(self, source: int) -> None:
         self.active_view = source
@@ -353,14 +352,15 @@ class MainWindow(QMainWindow):
             return
         name = self.shown.field
         coef = project(self.eigenbasis.vectors, self.operators.mass, self.field_values(name))
-        self.spectrum.show_coefficients(coef, self.shown.k, FIELD_NAMES[name])
+        self.spectrum.show_coefficients(coef, self.shown.k, FIELD_NAMES[name], self.shown.kmax)
         self._show_distance(coef)
         if eigenvalues:
             self.turns.add("eigenvalues", self._show_eigenvalues)
 
     def _show_eigenvalues(self) -> None:
         if self.eigenbasis is not None and self.shown is not None:
-            self.spectrum.show_eigenvalues(self.eigenbasis.values, self.shown.k)
+            self.spectrum.show_eigenvalues(self.eigenbasis.values, self.shown.k,
+                                           self.shown.kmax)
 
     def _show_distance(self, coef: np.ndarray | None = None) -> None:
         if self.reference is None or self.eigenbasis is None:
@@ -539,7 +539,7 @@ class MainWindow(QMainWindow):
         pixmap = self.grab()
         painter = QPainter(pixmap)
         for v in self.views:
-            widget = v.plotter.interactor
+            widget = v.widget
             img = np.ascontiguousarray(v.image(1, False))
             qimg = QImage(img.data, img.shape[1], img.shape[0], 3 * img.shape[1],
                           QImage.Format.Format_RGB888)

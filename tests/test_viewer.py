@@ -266,3 +266,133 @@ def test_first_modes_arrive_before_the_full_basis():
         assert partial.max_residual <= 1e-6
     assert [kind for kind, _ in items if kind not in ("stage", "eigen")] == [
         "surface", "curvature", "done"]
+
+
+def test_turn_queue_runs_one_task_per_turn_latest_per_key(qtbot):
+    from app.turns import TurnQueue
+
+    q = TurnQueue()
+    ran, errors = [], []
+    q.failed.connect(errors.append)
+    q.add("a", lambda: ran.append("a1"))
+    q.add("b", lambda: ran.append("b"))
+    q.add("a", lambda: ran.append("a2"))  # replaces a1, keeps a's place
+    q.add("c", lambda: 1 / 0)
+    q.add("d", lambda: ran.append("d"))
+    assert len(q) == 4 and ran == []
+    q._run_one()
+    assert ran == ["a2"]  # one task per turn
+    qtbot.waitUntil(lambda: len(q) == 0, timeout=2000)
+    assert ran == ["a2", "b", "d"]
+    assert len(errors) == 1 and "ZeroDivisionError" in errors[0] and "\n" not in errors[0]
+    q.add("e", lambda: ran.append("e"))
+    q.flush()
+    assert ran[-1] == "e" and len(q) == 0
+
+
+def test_eigenbases_cross_the_pipe_in_pieces_and_arrive_whole():
+    import multiprocessing as mp
+
+    from app import engine
+    from lbcore.eigensolver import Eigenbasis
+
+    here, there = mp.Pipe()
+    rng = np.random.default_rng(1)
+    basis = Eigenbasis(np.arange(7.0), rng.standard_normal((5000, 7)), "block", 1e-9)
+    old = engine.CHUNK_BYTES
+    engine.CHUNK_BYTES = 3 * 8 * 5000  # three columns a piece
+    sent = []
+
+    class Counting:  # the sending end, counting what it sends
+        def send(self, message):
+            sent.append(message[0])
+            there.send(message)
+
+    def produce():
+        for item in [("stage", 3, "x"), ("eigen", 3, ("ops", basis)), ("done", 3, 1.5)]:
+            engine.send_item(Counting(), item)
+        there.close()
+
+    import threading
+
+    sender = threading.Thread(target=produce)  # a pipe holds only ~64 KB unread
+    try:
+        sender.start()
+        got = list(engine.receive_items(here))
+        sender.join()
+    finally:
+        engine.CHUNK_BYTES = old
+    assert sent.count("eigen-part") == 3  # 7 columns in pieces of 3
+    kinds = [k for k, _, _ in got]
+    assert kinds == ["stage", "eigen", "done", "exit"]
+    ops, back = got[1][2]
+    assert ops == "ops" and back.solver == "block" and back.max_residual == 1e-9
+    np.testing.assert_array_equal(back.vectors, basis.vectors)
+    np.testing.assert_array_equal(back.values, basis.values)
+
+
+def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
+    from PySide6.QtCore import QPoint, Qt
+
+    view = window.views[1]
+    if view.canvas is None:
+        pytest.skip("native views (a GPU): pyvistaqt handles the mouse")
+    cam = window.views[0].plotter.camera
+    before = np.array(cam.position)
+    other = window.views[3].image().astype(float)
+    w = view.canvas
+    centre = QPoint(w.width() // 2, w.height() // 2)
+    qtbot.mousePress(w, Qt.MouseButton.LeftButton, pos=centre)
+    for dx in range(0, 80, 10):
+        qtbot.mouseMove(w, centre + QPoint(dx, dx // 3))
+    qtbot.mouseRelease(w, Qt.MouseButton.LeftButton, pos=centre + QPoint(80, 26))
+    assert np.linalg.norm(np.array(cam.position) - before) > 1e-3
+    qtbot.waitUntil(lambda: len(window.turns) == 0, timeout=5000)
+    assert np.abs(window.views[3].image().astype(float) - other).mean() > 1  # linked
+    # the wheel zooms
+    dist = cam.distance
+    from PySide6.QtCore import QPointF
+    from PySide6.QtGui import QWheelEvent
+
+    ev = QWheelEvent(QPointF(centre), QPointF(w.mapToGlobal(centre)), QPoint(0, 0),
+                     QPoint(0, 120), Qt.MouseButton.NoButton, Qt.KeyboardModifier.NoModifier,
+                     Qt.ScrollPhase.NoScrollPhase, False)
+    w.wheelEvent(ev)
+    assert cam.distance < dist
+    # P over the middle of the surface shows that vertex's values
+    window.reset_camera()
+    window.turns.flush()
+    qtbot.mouseMove(w, centre)
+    qtbot.keyClick(w, Qt.Key.Key_P)
+    assert window.info.text().startswith("vertex ")
+
+
+def test_native_views_still_work(qtbot, monkeypatch):
+    from app.views import SurfaceView, view_backend
+
+    assert view_backend("image") == "image"
+    with pytest.raises(ValueError, match="unknown view backend"):
+        view_backend("opengl")
+    view = SurfaceView("native", "z (mm)", backend="native")
+    qtbot.addWidget(view)
+    view.resize(400, 300)
+    view.show()
+    qtbot.waitExposed(view)
+    from lbcore.mesh import disk_mesh
+
+    v, f = disk_mesh(10)
+    v = np.column_stack([v, -0.05 * (v**2).sum(axis=1)])
+    view.show_surface(v, f, v[:, 2], (float(v[:, 2].min()), float(v[:, 2].max())))
+    view.plotter.reset_camera()
+    picture_ok(view.image())
+    assert view.actor.mapper.dataset is view.mesh
+    view.close_view()
+
+
+def test_spectrum_limits_are_rounded_outwards():
+    from app.spectrum import _nice_ceil, _nice_floor
+
+    assert _nice_ceil(47.3) == 50 and _nice_ceil(13.2) == 15 and _nice_ceil(101) == 150
+    assert _nice_floor(47.3) == 40 and _nice_floor(-3.2) == -4 and _nice_ceil(0) == 0
+    for v in np.geomspace(1e-4, 1e4, 37):
+        assert _nice_floor(v) <= v <= _nice_ceil(v) <= 1.5 * v
