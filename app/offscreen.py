@@ -85,6 +85,7 @@ class OffscreenCanvas(QWidget):
         self._image.setDevicePixelRatio(self.devicePixelRatioF())
 
     def paintEvent(self, _event) -> None:  # noqa: N802 - Qt's name
+        """Paint the latest picture (no rendering here)."""
         painter = QPainter(self)
         if self._image is None:
             painter.fillRect(self.rect(), Qt.GlobalColor.white)
@@ -93,6 +94,7 @@ class OffscreenCanvas(QWidget):
         painter.end()
 
     def resizeEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """Resize the off-screen buffer to the widget and render again."""
         super().resizeEvent(event)
         if self._closed:
             return
@@ -112,6 +114,7 @@ class OffscreenCanvas(QWidget):
             int(bool(modifiers & Qt.KeyboardModifier.ShiftModifier)), "\0", 0, None)
 
     def mousePressEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """Start a camera drag (left: rotate, middle: pan, right: zoom)."""
         self._event_info(event.position(), event.modifiers())
         button = event.button()
         if button == Qt.MouseButton.LeftButton:
@@ -123,6 +126,7 @@ class OffscreenCanvas(QWidget):
         self._buttons += 1
 
     def mouseReleaseEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """End a camera drag."""
         self._event_info(event.position(), event.modifiers())
         button = event.button()
         if button == Qt.MouseButton.LeftButton:
@@ -135,6 +139,7 @@ class OffscreenCanvas(QWidget):
         self.refresh()
 
     def mouseMoveEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """Move the camera while a button is held."""
         self._event_info(event.position(), event.modifiers())
         if self._buttons:
             self._iren.MouseMoveEvent()  # the style moves the camera and renders
@@ -143,6 +148,7 @@ class OffscreenCanvas(QWidget):
             self.interacted.emit()
 
     def wheelEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """Zoom."""
         self._event_info(event.position(), event.modifiers())
         if event.angleDelta().y() > 0:
             self._iren.MouseWheelForwardEvent()
@@ -153,6 +159,7 @@ class OffscreenCanvas(QWidget):
         self.interacted.emit()
 
     def keyPressEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """P picks the vertex under the cursor."""
         if event.key() == Qt.Key.Key_P:
             self.pick_requested.emit(self.world_point(self._cursor))
         else:

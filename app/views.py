@@ -29,6 +29,7 @@ import numpy as np
 import pyvista as pv
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import QLabel, QSizePolicy, QVBoxLayout, QWidget
+
 from .offscreen import OffscreenCanvas
 from .turns import TurnQueue
 
