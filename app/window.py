@@ -73,6 +73,39 @@ class ExportDialog(QDialog):
         form.addRow(buttons)
 
 
+class Truncation:
+    """The reconstruction ``Σ_{i<k} φ_i ĉ_i`` for any k, from the previous one.
+
+    Moving k by a few modes adds or removes just those modes instead of summing all
+    k again: a k change reads ``|Δk|`` columns of the eigenvectors, not ``k``
+    (at 45,225 vertices and k = 300, 20 ms of memory traffic otherwise).
+
+    Parameters
+    ----------
+    vectors : ndarray, shape (n_vertices, K)
+        Eigenvectors.
+    coords : ndarray, shape (K, 3)
+        The vertex coordinates' coefficients.
+    """
+
+    def __init__(self, vectors: np.ndarray, coords: np.ndarray) -> None:
+        self.vectors = vectors
+        self.coords = coords
+        self.k = 0
+        self.value = np.zeros((vectors.shape[0], coords.shape[1]))
+
+    def __call__(self, k: int) -> np.ndarray:
+        """The reconstruction with the first ``k`` modes, shape (n_vertices, 3), mm."""
+        if abs(k - self.k) >= k:  # summing afresh reads less
+            self.value = reconstruct(self.vectors, self.coords, k)
+        elif k > self.k:
+            self.value = self.value + self.vectors[:, self.k:k] @ self.coords[self.k:k]
+        elif k < self.k:
+            self.value = self.value - self.vectors[:, k:self.k] @ self.coords[k:self.k]
+        self.k = k
+        return self.value
+
+
 class MainWindow(QMainWindow):
     """The lbviewer window.
 
@@ -101,6 +134,7 @@ class MainWindow(QMainWindow):
         self.operators = None
         self.eigenbasis = None
         self._coords = None  # Φᵀ B V, reused by every k
+        self._truncation: Truncation | None = None
         self.reference: dict[str, np.ndarray] | None = None
         self.top_view = False
         self.lock_ranges = False
@@ -277,6 +311,7 @@ class MainWindow(QMainWindow):
             self.curvature = None
             self.eigenbasis = None
             self._coords = None
+            self._truncation = None
             self.views[0].show_surface(self.surface.vertices, self.surface.faces,
                                        self.surface.vertices[:, 2],
                                        robust_range(self.surface.vertices[:, 2]))
@@ -291,6 +326,7 @@ class MainWindow(QMainWindow):
             if ops is not None:
                 self.operators = ops
             self.eigensolves += 1
+            self._truncation = None
             self._coords = project(self.eigenbasis.vectors, self.operators.mass,
                                    self.surface.vertices)
             self._show_reconstruction()
@@ -333,7 +369,9 @@ class MainWindow(QMainWindow):
         if self.eigenbasis is None or self._coords is None:
             return
         k = min(self.shown.k, self.eigenbasis.k)
-        rec = reconstruct(self.eigenbasis.vectors, self._coords, k)
+        if self._truncation is None:
+            self._truncation = Truncation(self.eigenbasis.vectors, self._coords)
+        rec = self._truncation(k)
         dist = np.linalg.norm(rec - self.surface.vertices, axis=1) * 1000.0
         view = self.views[3]
         partial = (f" (of {self.shown.k}: first modes, the rest follow)"

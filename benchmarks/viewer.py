@@ -74,7 +74,10 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
         rendered["t"] = time.perf_counter()
 
     view.render_now = render_now
-    ks = [5, 50, 150, 300 if kmax >= 300 else kmax, 100, 7, 200, 30, 250, 100]
+    top = 300 if kmax >= 300 else kmax
+    jumps = [5, 50, 150, top, 100, 7, 200, 30, 250, 100]
+    drag = list(range(103, min(top, 160), 3))  # a slider dragged a few modes at a time
+    ks = jumps + drag
     times = []
     gaps.clear()
     last["t"] = clock.elapsed()
@@ -98,8 +101,10 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
         "curvature_s": stamps["curvature"] - t0,
         "first_reconstruction_s": stamps["eigen"] - t0,
         "reconstruction_s": stamps["last eigen"] - t0,
-        "k_change_ms": 1000 * float(np.median(times)),
-        "k_change_max_ms": 1000 * float(np.max(times)),
+        "k_change_ms": 1000 * float(np.median(times[:len(jumps)])),
+        "k_change_max_ms": 1000 * float(np.max(times[:len(jumps)])),
+        "k_drag_ms": 1000 * float(np.median(times[len(jumps):])),
+        "k_drag_max_ms": 1000 * float(np.max(times[len(jumps):])),
     }
 
 
@@ -110,14 +115,16 @@ def main() -> None:
     args = ap.parse_args()
     app = QApplication.instance() or QApplication([])
     print("| vertices | modes | worst GUI stall ms | curvature shown s | first modes shown s "
-          "| all modes shown s | k change ms (median / max) | worst stall during k changes ms |")
-    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+          "| all modes shown s | k jump ms (median / max) | k drag ms (median / max) "
+          "| worst stall during k changes ms |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for d in (int(x) for x in args.densities.split(",")):
         r = measure(app, d, args.kmax)
         print(f"| {d:,} | {args.kmax} | {r['max_gap_ms']:.0f} | {r['curvature_s']:.2f} | "
               f"{r['first_reconstruction_s']:.2f} | {r['reconstruction_s']:.2f} | "
               f"{r['k_change_ms']:.0f} / "
-              f"{r['k_change_max_ms']:.0f} | {r['k_gap_ms']:.0f} |", flush=True)
+              f"{r['k_change_max_ms']:.0f} | {r['k_drag_ms']:.0f} / {r['k_drag_max_ms']:.0f} "
+              f"| {r['k_gap_ms']:.0f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -396,3 +396,34 @@ def test_spectrum_limits_are_rounded_outwards():
     assert _nice_floor(47.3) == 40 and _nice_floor(-3.2) == -4 and _nice_ceil(0) == 0
     for v in np.geomspace(1e-4, 1e4, 37):
         assert _nice_floor(v) <= v <= _nice_ceil(v) <= 1.5 * v
+
+
+def test_truncation_adds_and_removes_modes_like_a_fresh_sum():
+    from app.window import Truncation
+    from lbcore.spectral import reconstruct
+
+    rng = np.random.default_rng(4)
+    vectors, coords = rng.standard_normal((500, 80)), rng.standard_normal((80, 3))
+    t = Truncation(vectors, coords)
+    for k in [5, 7, 6, 60, 59, 80, 1, 2, 40, 80, 79]:
+        np.testing.assert_allclose(t(k), reconstruct(vectors, coords, k), atol=1e-12)
+
+
+def test_qt_keeps_reference_counts(qapp):
+    # PySide6 6.12.0 on Python 3.11 loses a reference to None per processEvents() and
+    # to True/False per emit: a long session then aborts. Pinned away in pyproject.toml.
+    import sys
+
+    from PySide6.QtCore import QObject, Signal
+
+    class Emitter(QObject):
+        ping = Signal()
+
+    e = Emitter()
+    e.ping.connect(lambda: None)
+    counts = [sys.getrefcount(x) for x in (None, True, False)]
+    for _ in range(2000):
+        qapp.processEvents()
+        e.ping.emit()
+    after = [sys.getrefcount(x) for x in (None, True, False)]
+    assert all(b >= a - 50 for a, b in zip(counts, after, strict=True)), (counts, after)
