@@ -170,8 +170,8 @@ class SpectrumPanel(QWidget):
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
-        self.eigenvalues = SpectrumPlot("eigenvalues", "λ_i (1/mm²)", "tab:blue")
-        self.coefficients = SpectrumPlot("spectrum", "|f̂_i|", "tab:orange", log=True)
+        self.eigenvalues = SpectrumPlot("eigenvalues", "λᵢ (1/mm²)", "tab:blue")
+        self.coefficients = SpectrumPlot("spectrum", "|f̂ᵢ|", "tab:orange", log=True)
         self.plots = (self.eigenvalues, self.coefficients)
         self.pin = QPushButton("Pin as reference")
         self.unpin = QPushButton("Clear")
