@@ -29,6 +29,9 @@ from vtkmodules.vtkRenderingUI import vtkGenericRenderWindowInteractor
 
 __all__ = ["OffscreenCanvas"]
 
+_VTK_BUTTONS = {Qt.MouseButton.LeftButton: "Left", Qt.MouseButton.MiddleButton: "Middle",
+                Qt.MouseButton.RightButton: "Right"}
+
 
 class OffscreenCanvas(QWidget):
     """A widget showing an off-screen pyvista plotter's picture, with interaction.
@@ -113,28 +116,21 @@ class OffscreenCanvas(QWidget):
             int(bool(modifiers & Qt.KeyboardModifier.ControlModifier)),
             int(bool(modifiers & Qt.KeyboardModifier.ShiftModifier)), "\0", 0, None)
 
+    def _button(self, event, phase: str) -> None:
+        """Hand a button ``Press`` or ``Release`` to VTK (left, middle, right)."""
+        self._event_info(event.position(), event.modifiers())
+        name = _VTK_BUTTONS.get(event.button())
+        if name is not None:
+            getattr(self._iren, f"{name}Button{phase}Event")()
+
     def mousePressEvent(self, event) -> None:  # noqa: N802 - Qt's name
         """Start a camera drag (left: rotate, middle: pan, right: zoom)."""
-        self._event_info(event.position(), event.modifiers())
-        button = event.button()
-        if button == Qt.MouseButton.LeftButton:
-            self._iren.LeftButtonPressEvent()
-        elif button == Qt.MouseButton.MiddleButton:
-            self._iren.MiddleButtonPressEvent()
-        elif button == Qt.MouseButton.RightButton:
-            self._iren.RightButtonPressEvent()
+        self._button(event, "Press")
         self._buttons += 1
 
     def mouseReleaseEvent(self, event) -> None:  # noqa: N802 - Qt's name
         """End a camera drag."""
-        self._event_info(event.position(), event.modifiers())
-        button = event.button()
-        if button == Qt.MouseButton.LeftButton:
-            self._iren.LeftButtonReleaseEvent()
-        elif button == Qt.MouseButton.MiddleButton:
-            self._iren.MiddleButtonReleaseEvent()
-        elif button == Qt.MouseButton.RightButton:
-            self._iren.RightButtonReleaseEvent()
+        self._button(event, "Release")
         self._buttons = max(0, self._buttons - 1)
         self.refresh()
 
