@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 CHUNK_BYTES = 2 * 2**20
 ENGINE_NICENESS = 10
 
+
 @dataclass(frozen=True)
 class Job:
     """One request: a frozen state and its generation number."""

@@ -23,6 +23,7 @@ variable ``LBVIEWER_VIEWS`` (``native`` / ``image``) overrides it.
 from __future__ import annotations
 
 import functools
+import logging
 import os
 
 import numpy as np
@@ -35,6 +36,8 @@ from .turns import TurnQueue
 
 __all__ = ["SurfaceView", "robust_range", "view_backend"]
 
+log = logging.getLogger(__name__)
+
 BACKENDS = ("native", "image")
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swiftshader", "software rasterizer")
 
@@ -42,12 +45,16 @@ SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swiftshader", "software rasterize
 @functools.cache
 def _software_opengl() -> bool:
     """Whether VTK's OpenGL renderer here is a software one (asked once, ~50 ms)."""
-    probe = pv.Plotter(off_screen=True, window_size=(8, 8))
     try:
-        probe.ren_win.Render()
-        report = probe.ren_win.ReportCapabilities().lower()
-    finally:
-        probe.close()
+        probe = pv.Plotter(off_screen=True, window_size=(8, 8))
+        try:
+            probe.ren_win.Render()
+            report = probe.ren_win.ReportCapabilities().lower()
+        finally:
+            probe.close()
+    except Exception:  # noqa: BLE001 - no off-screen rendering here: use the native views
+        log.warning("off-screen rendering is not available; using pyvistaqt's views")
+        return False
     return any(name in report for name in SOFTWARE_RENDERERS)
 
 

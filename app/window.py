@@ -333,9 +333,13 @@ class MainWindow(QMainWindow):
             self.turns.add("spectrum", self._show_spectrum)
         elif kind == "done":
             # After the renders and the redraw still waiting: ``computed`` means shown.
-            self.turns.add("done", lambda seconds=payload: self._done(seconds))
+            gen = self.runner.generation
+            self.turns.add("done", lambda seconds=payload, gen=gen: self._done(seconds, gen))
 
-    def _done(self, seconds: float) -> None:
+    def _done(self, seconds: float, generation: int) -> None:
+        if (generation != self.runner.generation or self.eigenbasis is None
+                or self.curvature is None):
+            return  # a newer request has started meanwhile; its own "done" will come
         self.statusBar().showMessage(
             f"ready: {self.surface.n_vertices:,} vertices, {self.eigenbasis.k} modes, "
             f"{self.curvature.method}, {seconds:.1f} s")
