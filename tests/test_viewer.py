@@ -427,3 +427,11 @@ def test_qt_keeps_reference_counts(qapp):
         e.ping.emit()
     after = [sys.getrefcount(x) for x in (None, True, False)]
     assert all(b >= a - 50 for a, b in zip(counts, after, strict=True)), (counts, after)
+
+
+def test_a_done_left_over_from_an_older_request_is_not_reported(window, qtbot):
+    with qtbot.assertNotEmitted(window.computed):
+        window._done(1.0, window.runner.generation - 1)
+    with qtbot.waitSignal(window.computed, timeout=1000):
+        window._done(1.0, window.runner.generation)
+    assert "ready" in window.statusBar().currentMessage()
