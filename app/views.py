@@ -192,7 +192,7 @@ class SurfaceView(QWidget):
     def request_render(self) -> None:
         """Render in a turn of its own (at once without a :class:`TurnQueue`)."""
         if self.turns is None:
-            self.plotter.render()
+            self.render_now()
         else:
             self.turns.add(("render", id(self)), self.render_now)
 
