@@ -47,10 +47,12 @@ class OffscreenCanvas(QWidget):
     interacted() : the user moved the camera (drag or wheel).
     pick_requested(object) : key P over the view; the world point under the
         cursor, shape (3,) mm, or ``None`` if nothing is there.
+    hovered(QPointF) : the mouse moved over the view with no button held.
     """
 
     interacted = Signal()
     pick_requested = Signal(object)
+    hovered = Signal(QPointF)
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -135,9 +137,11 @@ class OffscreenCanvas(QWidget):
         self.refresh()
 
     def mouseMoveEvent(self, event) -> None:  # noqa: N802 - Qt's name
-        """Move the camera while a button is held."""
+        """Move the camera while a button is held; otherwise report a hover."""
         self._event_info(event.position(), event.modifiers())
-        if self._buttons:
+        if not self._buttons:
+            self.hovered.emit(QPointF(event.position()))
+        else:
             self._iren.MouseMoveEvent()  # the style moves the camera and renders
             self._grab()
             self.update()
@@ -161,8 +165,7 @@ class OffscreenCanvas(QWidget):
         else:
             super().keyPressEvent(event)
 
-    def world_point(self, pos: QPointF) -> np.ndarray | None:
-        """The point of the surface under widget position ``pos``, or ``None``."""
+    def _picker(self, pos: QPointF) -> vtkPointPicker | None:
         ratio = self.devicePixelRatioF()
         h = self.plotter.ren_win.GetSize()[1]
         picker = vtkPointPicker()
@@ -170,7 +173,19 @@ class OffscreenCanvas(QWidget):
         if not picker.Pick(pos.x() * ratio, h - 1 - pos.y() * ratio, 0.0,
                            self.plotter.renderer):
             return None
-        return np.asarray(picker.GetPickPosition(), float)
+        return picker
+
+    def world_point(self, pos: QPointF) -> np.ndarray | None:
+        """The point of the surface under widget position ``pos``, or ``None``."""
+        picker = self._picker(pos)
+        return None if picker is None else np.asarray(picker.GetPickPosition(), float)
+
+    def vertex_at(self, pos: QPointF) -> int | None:
+        """The index of the vertex under widget position ``pos``, or ``None``."""
+        picker = self._picker(pos)
+        if picker is None or picker.GetPointId() < 0:
+            return None
+        return int(picker.GetPointId())
 
     def close(self) -> bool:  # noqa: D102 - QWidget.close, plus the render window
         if not self._closed:

@@ -101,7 +101,8 @@ class SurfaceView(QWidget):
 
     Signals
     -------
-    picked(int) : the index of a vertex the user picked (key P over the view).
+    picked(int) : the index of a vertex the user picked (key P over the view) or, in
+        the off-screen backend, hovers over.
     interacted() : the user moved the camera in this view.
     """
 
@@ -125,6 +126,7 @@ class SurfaceView(QWidget):
             self.plotter = self.canvas.plotter
             self.canvas.interacted.connect(self.interacted)
             self.canvas.pick_requested.connect(self._on_pick)
+            self.canvas.hovered.connect(self._on_hover)
             widget = self.canvas
         else:
             from pyvistaqt import QtInteractor
@@ -150,6 +152,19 @@ class SurfaceView(QWidget):
             self.plotter.enable_point_picking(self._on_pick, show_message=False,
                                               show_point=False, use_picker=True,
                                               pickable_window=False)
+
+    def _on_hover(self, pos) -> None:
+        # A pick costs a few ms at 45,225 vertices: one per turn, the latest position.
+        def pick() -> None:
+            if self.mesh is not None and self.canvas is not None:
+                idx = self.canvas.vertex_at(pos)
+                if idx is not None and idx < self.mesh.n_points:
+                    self.picked.emit(idx)
+
+        if self.turns is None:
+            pick()
+        else:
+            self.turns.add(("hover", id(self)), pick)
 
     def _on_pick(self, *args) -> None:
         if self.mesh is None:

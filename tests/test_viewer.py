@@ -332,7 +332,7 @@ def test_eigenbases_cross_the_pipe_in_pieces_and_arrive_whole():
 
 
 def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
-    from PySide6.QtCore import QPoint, Qt
+    from PySide6.QtCore import QPoint, QPointF, Qt
 
     view = window.views[1]
     if view.canvas is None:
@@ -351,7 +351,6 @@ def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
     assert np.abs(window.views[3].image().astype(float) - other).mean() > 1  # linked
     # the wheel zooms
     dist = cam.distance
-    from PySide6.QtCore import QPointF
     from PySide6.QtGui import QWheelEvent
 
     ev = QWheelEvent(QPointF(centre), QPointF(w.mapToGlobal(centre)), QPoint(0, 0),
@@ -365,6 +364,17 @@ def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
     qtbot.mouseMove(w, centre)
     qtbot.keyClick(w, Qt.Key.Key_P)
     assert window.info.text().startswith("vertex ")
+    # hovering shows the vertex under the mouse too: the one nearest the picked point
+    window.turns.flush()  # hovers still waiting from the moves above
+    window.info.setText("")
+    qtbot.mouseMove(w, centre + QPoint(5, 3))
+    qtbot.waitUntil(lambda: window.info.text().startswith("vertex ") and not len(window.turns),
+                    timeout=5000)
+    idx = int(window.info.text().split()[1].rstrip(":"))
+    point = w.world_point(QPointF(centre + QPoint(5, 3)))
+    nearest = int(np.argmin(np.linalg.norm(window.surface.vertices - point, axis=1)))
+    assert np.linalg.norm(window.surface.vertices[idx] - point) <= (
+        np.linalg.norm(window.surface.vertices[nearest] - point) + 0.2)
 
 
 def test_native_views_still_work(qtbot, monkeypatch):
