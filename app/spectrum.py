@@ -81,7 +81,7 @@ class SpectrumPlot(QWidget):
         layout.addWidget(self.canvas, 1)
 
     def set_data(self, x: np.ndarray, y: np.ndarray, k: int, x_max: float | None = None,
-                 ) -> None:
+                 y_max: float | None = None) -> None:
         """New points and marker, shown at once.
 
         Parameters
@@ -92,11 +92,14 @@ class SpectrumPlot(QWidget):
             Where the marker goes (between modes ``k − 1`` and ``k``).
         x_max : float, optional
             The right end of the x axis (default: the largest ``x``).
+        y_max : float, optional
+            A value the (linear) y axis reaches at least, so that data still to come
+            need not move it.
         """
         self.points.set_data(x, y)
         self.marker.set_xdata([k - 0.5, k - 0.5])
-        limits = self._limits_for(np.asarray(x, float), np.asarray(y, float), x_max)
-        if limits != self._limits or self._background is None:
+        limits = self._limits_for(np.asarray(x, float), np.asarray(y, float), x_max, y_max)
+        if self._background is None or not self._still_fits(limits):
             self._limits = limits
             self.ax.set_xlim(*limits[0])
             self.ax.set_ylim(*limits[1])
@@ -104,7 +107,8 @@ class SpectrumPlot(QWidget):
         else:
             self._blit()
 
-    def _limits_for(self, x: np.ndarray, y: np.ndarray, x_max: float | None) -> tuple:
+    def _limits_for(self, x: np.ndarray, y: np.ndarray, x_max: float | None,
+                    y_max: float | None = None) -> tuple:
         right = float(x_max if x_max is not None else (x.max() if x.size else 1.0))
         right = max(right, 1.0)
         xlim = (-0.02 * right, 1.02 * right)
@@ -112,9 +116,24 @@ class SpectrumPlot(QWidget):
             good = y[np.isfinite(y) & (y > 0)]
             lo, hi = (float(good.min()), float(good.max())) if good.size else (1e-3, 1.0)
             return xlim, (10.0 ** np.floor(np.log10(lo)), 10.0 ** np.ceil(np.log10(hi) + 1e-9))
-        lo = min(0.0, float(y.min())) if y.size else 0.0
-        hi = float(y.max()) if y.size else 1.0
+        hi = max(float(y.max()) if y.size else 1.0, y_max or 0.0)
+        lo = float(y.min()) if y.size else 0.0
+        # 0 unless clearly negative: the null eigenvalue's round-off (±1e-15) must not
+        # move the axis from one basis to the next.
+        lo = lo if lo < -1e-9 * abs(hi) else 0.0
         return xlim, (_nice_floor(lo), _nice_ceil(max(hi, lo + 1e-12)))
+
+    def _still_fits(self, needed: tuple) -> bool:
+        """Whether the axes on screen hold ``needed`` and are not much looser."""
+        if self._limits is None or needed[0] != self._limits[0]:
+            return False
+        (lo, hi), (want_lo, want_hi) = self._limits[1], needed[1]
+        if not (lo <= want_lo and want_hi <= hi):
+            return False
+        if self.log:  # at most four decades of room below (partial bases), one above
+            return lo >= want_lo / 1e4 and hi <= want_hi * 10
+        span = want_hi - want_lo
+        return hi - lo <= 1.5 * span
 
     def _on_draw(self, _event) -> None:
         # Inside a full draw: keep the axes without the animated artists, then add
@@ -200,9 +219,15 @@ class SpectrumPanel(QWidget):
         self.show_coefficients(coefficients, k, field_label, modes)
 
     def show_eigenvalues(self, eigenvalues: np.ndarray, k: int, modes: int | None = None,
-                         ) -> None:
-        """New eigenvalues, shape (n,), 1/mm²; ``modes`` is where the x axis ends."""
-        self.eigenvalues.set_data(np.arange(len(eigenvalues)), eigenvalues, k, modes)
+                         area: float | None = None) -> None:
+        """New eigenvalues, shape (n,), 1/mm²; ``modes`` is where the x axis ends.
+
+        With the surface's ``area`` (mm²) the y axis is sized at once for the last
+        mode by Weyl's law, ``λ_k ≈ 4πk / area`` (an over-estimate for a Neumann
+        disk), so the partial bases of one computation draw into the same axes.
+        """
+        y_max = 4 * np.pi * modes / area if (modes and area) else None
+        self.eigenvalues.set_data(np.arange(len(eigenvalues)), eigenvalues, k, modes, y_max)
 
     def show_coefficients(self, coefficients: np.ndarray, k: int, field_label: str,
                           modes: int | None = None) -> None:

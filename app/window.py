@@ -402,7 +402,7 @@ class MainWindow(QMainWindow):
     def _show_eigenvalues(self) -> None:
         if self.eigenbasis is not None and self.shown is not None:
             self.spectrum.show_eigenvalues(self.eigenbasis.values, self.shown.k,
-                                           self.shown.kmax)
+                                           self.shown.kmax, float(self.operators.mass.sum()))
 
     def _show_distance(self, coef: np.ndarray | None = None) -> None:
         if self.reference is None or self.eigenbasis is None:

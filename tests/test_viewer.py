@@ -445,3 +445,37 @@ def test_a_done_left_over_from_an_older_request_is_not_reported(window, qtbot):
     with qtbot.waitSignal(window.computed, timeout=1000):
         window._done(1.0, window.runner.generation)
     assert "ready" in window.statusBar().currentMessage()
+
+
+def test_spectrum_axes_are_redrawn_only_when_the_data_leave_them(qtbot):
+    from app.spectrum import SpectrumPanel
+
+    panel = SpectrumPanel()
+    qtbot.addWidget(panel)
+    panel.show()
+    draws = {"n": 0}
+    for plot in panel.plots:
+        original = plot.canvas.draw
+
+        def counted(original=original):
+            draws["n"] += 1
+            original()
+
+        plot.canvas.draw = counted
+    area, modes = 80.0, 300
+    weyl = 4 * np.pi * np.arange(modes) / area * 0.9
+    rng = np.random.default_rng(0)
+    coef = np.abs(rng.standard_normal(modes)) * np.logspace(0, -5, modes)
+    panel.show_eigenvalues(weyl[:60], 10, modes, area)  # axes sized by Weyl's law
+    panel.show_coefficients(coef, 10, "H", modes)  # the previous computation's spectrum
+    first = draws["n"]
+    assert first >= 2  # new axes: a full draw of each plot
+    for m in (60, 100, 170, 250, 300):  # partial bases of the next computation
+        panel.show_eigenvalues(weyl[:m], 10, modes, area)
+        panel.show_coefficients(coef[:m] * 1.3, 10, "H", modes)
+    assert draws["n"] == first  # points blitted into the same axes
+    lo, hi = panel.coefficients.ax.get_ylim()
+    assert lo <= coef.min() and hi >= coef.max()
+    assert panel.eigenvalues.ax.get_ylim()[1] >= weyl.max()
+    panel.show_coefficients(coef * 1e3, 10, "H", modes)  # leaves the axes: redrawn
+    assert draws["n"] == first + 1
