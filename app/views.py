@@ -242,9 +242,10 @@ class SurfaceView(QWidget):
                                        return_img=True, scale=scale)
 
     def close_view(self) -> None:
-        """Close the render window (stops its timers)."""
+        """Close the render window (stops its timers); drop its waiting render and hover."""
         if self.turns is not None:
-            self.turns.discard(("render", id(self)))
+            for kind in ("render", "hover"):
+                self.turns.discard((kind, id(self)))
         if self.canvas is not None:
             self.canvas.close()
         else:
