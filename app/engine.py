@@ -16,14 +16,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from lbcore.analysis import build_surface
+from lbcore.analysis import build_surface, field_values
 from lbcore.curvature import estimate_curvature
 from lbcore.eigensolver import solve_eigenbasis
 from lbcore.operators import assemble
+from lbcore.spectral import project, reconstruct
 
 from .state import ViewerState
 
-__all__ = ["Job", "pipeline", "serve", "send_item", "receive_items"]
+__all__ = ["Job", "Projections", "pipeline", "serve", "send_item", "receive_items"]
 
 log = logging.getLogger(__name__)
 
@@ -45,9 +46,9 @@ def pipeline(job: Job) -> Iterator[tuple[str, int, object]]:
     """The stages of a geometry change, as ``(kind, generation, payload)``.
 
     Kinds: ``stage`` (payload: a description), ``surface``, ``curvature``,
-    ``eigen`` (payload: ``(operators, eigenbasis)``; first partial bases, the
-    modes converged so far, then the full one; ``operators`` is ``None`` after
-    the first),
+    ``eigen`` (payload: ``(operators, eigenbasis, projections)``; first partial
+    bases, the modes converged so far, then the full one; ``operators`` is
+    ``None`` after the first; see :class:`Projections`),
     ``done`` (seconds taken),
     ``error`` (a one-line message: the job's exception, reported like a result so
     that the latest-wins rule applies to it too).
@@ -76,10 +77,50 @@ def _stages(job: Job) -> Iterator[tuple[str, int, object]]:
     yield ("stage", g, f"eigensolve: {k} modes of {surface.n_vertices:,} vertices")
     sent_ops = False
     for eig in _progressive_eigenbasis(ops, k, s.solver, s.seed):
+        extra = projections(surface, curvature, ops.mass, eig.vectors, job.state.k)
         # the operators cross the pipe once; later bases of the same job come alone
-        yield ("eigen", g, (None if sent_ops else ops, eig))
+        yield ("eigen", g, (None if sent_ops else ops, eig, extra))
         sent_ops = True
     yield ("done", g, time.perf_counter() - t0)
+
+
+#: The fields whose spectra the window shows (and pins), by short name.
+SPECTRUM_FIELDS = ("gaussian", "mean", "thickness")
+
+
+@dataclass(frozen=True)
+class Projections:
+    """What the window needs of an eigenbasis besides the eigenpairs, computed here.
+
+    Each of these reads the whole basis (45,225 × 300 doubles, 108 MB); done in
+    the window they would hold its GUI thread 10–50 ms apiece.
+
+    Attributes
+    ----------
+    coords : ndarray, shape (K, 3)
+        ``Φᵀ B V``: the vertex coordinates' coefficients, mm².
+    coefficients : dict of str to ndarray, shape (K,)
+        ``Φᵀ B f`` of each field in :data:`SPECTRUM_FIELDS`.
+    k : int
+        The mode count of ``reconstruction``.
+    reconstruction : ndarray, shape (n_vertices, 3)
+        The vertices rebuilt from the first ``k`` modes, mm.
+    """
+
+    coords: np.ndarray
+    coefficients: dict[str, np.ndarray]
+    k: int
+    reconstruction: np.ndarray
+
+
+def projections(surface, curvature, mass: np.ndarray, vectors: np.ndarray,
+                k: int) -> Projections:
+    """The :class:`Projections` of ``vectors`` (shape (n, K)) for the window's ``k``."""
+    coords = project(vectors, mass, surface.vertices)
+    coefficients = {name: project(vectors, mass, field_values(surface, curvature, name))
+                    for name in SPECTRUM_FIELDS}
+    k = max(1, min(int(k), vectors.shape[1]))
+    return Projections(coords, coefficients, k, reconstruct(vectors, coords, k))
 
 
 class _Cancelled(Exception):
@@ -161,10 +202,10 @@ def send_item(conn, item: tuple[str, int, object]) -> None:
     if kind != "eigen":
         conn.send(item)
         return
-    ops, basis = payload
+    ops, basis, extra = payload
     vectors = basis.vectors
     head = replace(basis, vectors=np.empty((vectors.shape[0], 0)))
-    conn.send(("eigen-head", generation, (ops, head, vectors.shape)))
+    conn.send(("eigen-head", generation, (ops, head, extra, vectors.shape)))
     step = max(1, CHUNK_BYTES // max(1, 8 * vectors.shape[0]))
     for start in range(0, vectors.shape[1], step):
         conn.send(("eigen-part", generation, np.ascontiguousarray(vectors[:, start:start + step])))
@@ -172,7 +213,7 @@ def send_item(conn, item: tuple[str, int, object]) -> None:
 
 def receive_items(conn) -> Iterator[tuple[str, int, object]]:
     """What :func:`serve` sends, pieces put back together; ``("exit", 0, None)`` at the end."""
-    building = None  # (generation, ops, head, vectors, columns filled)
+    building = None  # (generation, ops, head, extra, vectors, columns filled)
     while True:
         try:
             kind, generation, payload = conn.recv()
@@ -180,8 +221,8 @@ def receive_items(conn) -> Iterator[tuple[str, int, object]]:
             yield ("exit", 0, None)
             return
         if kind == "eigen-head":
-            ops, head, shape = payload
-            building = [generation, ops, head, np.empty(shape), 0]
+            ops, head, extra, shape = payload
+            building = [generation, ops, head, extra, np.empty(shape), 0]
             if shape[1] == 0:
                 kind, payload = "eigen-part", np.empty((shape[0], 0))
             else:
@@ -189,13 +230,13 @@ def receive_items(conn) -> Iterator[tuple[str, int, object]]:
         if kind == "eigen-part":
             if building is None or building[0] != generation:
                 continue  # a piece of a basis whose header was not seen
-            done = building[4]
-            building[3][:, done:done + payload.shape[1]] = payload
-            building[4] = done + payload.shape[1]
-            if building[4] < building[3].shape[1]:
+            done = building[5]
+            building[4][:, done:done + payload.shape[1]] = payload
+            building[5] = done + payload.shape[1]
+            if building[5] < building[4].shape[1]:
                 continue
-            gen, ops, head, vectors, _ = building
+            gen, ops, head, extra, vectors, _ = building
             building = None
-            yield ("eigen", gen, (ops, replace(head, vectors=vectors)))
+            yield ("eigen", gen, (ops, replace(head, vectors=vectors), extra))
             continue
         yield (kind, generation, payload)

@@ -2,8 +2,7 @@
 
 Each view owns one pyvista plotter and one actor, built once; later updates
 replace the points and scalars in place. The actor is rebuilt only when the
-topology changes (a new mesh density). The views share one camera. Renders go
-through a :class:`~app.turns.TurnQueue`: one view per event-loop turn.
+topology changes (a new mesh density). The views share one camera.
 
 Two ways to put a plotter on screen (``backend``):
 
@@ -13,7 +12,9 @@ Two ways to put a plotter on screen (``backend``):
     :class:`~app.offscreen.OffscreenCanvas`: rendered off screen, shown as an
     image. On software OpenGL this is several times cheaper per update, because
     with no OpenGL widget in the window Qt no longer composes the whole window
-    through OpenGL on every repaint (see :mod:`app.offscreen`).
+    through OpenGL on every repaint; and it renders on a thread of its own, so the
+    GUI thread never waits for a render (see :mod:`app.offscreen`). Natively,
+    renders go through a :class:`~app.turns.TurnQueue`, one view per event-loop turn.
 
 ``auto`` (the default) takes ``image`` when the OpenGL renderer is a software one
 (llvmpipe, softpipe, SwiftShader) and ``native`` otherwise; the environment
@@ -104,10 +105,12 @@ class SurfaceView(QWidget):
     picked(int) : the index of a vertex the user picked (key P over the view) or, in
         the off-screen backend, hovers over.
     interacted() : the user moved the camera in this view.
+    frame_shown() : a new picture of the off-screen view is on screen.
     """
 
     picked = Signal(int)
     interacted = Signal()
+    frame_shown = Signal()
 
     def __init__(self, title: str, label: str, cmap: str = "viridis",
                  turns: TurnQueue | None = None, backend: str = "auto",
@@ -127,6 +130,7 @@ class SurfaceView(QWidget):
             self.canvas.interacted.connect(self.interacted)
             self.canvas.pick_requested.connect(self._on_pick)
             self.canvas.hovered.connect(self._on_hover)
+            self.canvas.frame_shown.connect(self.frame_shown)
             widget = self.canvas
         else:
             from pyvistaqt import QtInteractor
@@ -138,33 +142,46 @@ class SurfaceView(QWidget):
             self.plotter.iren.add_observer("InteractionEvent", lambda *_: self.interacted.emit())
             widget = self.plotter.interactor
         self.widget = widget
-        self.plotter.set_background("white")
+        self.run(lambda: self.plotter.set_background("white"))
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
         layout.addWidget(self.title)
         layout.addWidget(widget, 1)
         self.label = label
         self.cmap = cmap
-        self.mesh: pv.PolyData | None = None
+        # What the GUI thread asked for; the render thread applies it to the scene.
         self.clim: tuple[float, float] | None = None
+        self.n_points = 0
+        self._pending = None
+        self._hover = None
+        self._hover_waiting = False
+        # The scene (off screen: touched on the render thread only).
+        self.mesh: pv.PolyData | None = None
+        self._clim_shown: tuple[float, float] | None = None
         self.actor = None
         if self.canvas is None:
             self.plotter.enable_point_picking(self._on_pick, show_message=False,
                                               show_point=False, use_picker=True,
                                               pickable_window=False)
 
+    # -- picking ------------------------------------------------------------------------
     def _on_hover(self, pos) -> None:
-        # A pick costs a few ms at 45,225 vertices: one per turn, the latest position.
-        def pick() -> None:
-            if self.mesh is not None and self.canvas is not None:
-                idx = self.canvas.vertex_at(pos)
-                if idx is not None and idx < self.mesh.n_points:
-                    self.picked.emit(idx)
+        # A pick costs a few ms at 45,225 vertices: one at a time, at the latest position.
+        if self.canvas is None:
+            return
+        self._hover = pos
+        if not self._hover_waiting:
+            self._hover_waiting = True
+            self.canvas.vertex_at_later(pos, self._hovered, self._hover_position)
 
-        if self.turns is None:
-            pick()
-        else:
-            self.turns.add(("hover", id(self)), pick)
+    def _hover_position(self):
+        """The latest hover position, for the pick about to run (render thread)."""
+        self._hover_waiting = False
+        return self._hover
+
+    def _hovered(self, idx: int) -> None:  # render thread: the signal is queued
+        if self.mesh is not None and idx < self.mesh.n_points:
+            self.picked.emit(idx)
 
     def _on_pick(self, *args) -> None:
         if self.mesh is None:
@@ -175,50 +192,97 @@ class SurfaceView(QWidget):
         idx = int(self.mesh.find_closest_point(np.asarray(point, float)))
         self.picked.emit(idx)
 
+    # -- what is shown --------------------------------------------------------------------
     def set_title(self, text: str, label: str | None = None) -> None:
         """Change the view's title and, optionally, its colour-bar label."""
         self.title.setText(text)
         if label is not None and label != self.label:
             self.label = label
-            if self.mesh is not None:
-                self._build()
+            self.run_later(self._rebuild)
 
     def show_surface(self, vertices: np.ndarray, faces: np.ndarray,
                      scalars: np.ndarray | None, clim: tuple[float, float] | None) -> None:
-        """Show new points/scalars; the actor is rebuilt only for a new topology."""
+        """Show new points/scalars; the actor is rebuilt only for a new topology.
+
+        Off screen, the scene changes on the render thread (a job per call; a job
+        finding a newer call's data already waiting shows those and the next one
+        has nothing left to do).
+        """
+        if clim is not None:
+            self.clim = clim
+        self.n_points = len(vertices)
+        self._pending = (np.asarray(vertices, float), np.asarray(faces, np.int64),
+                         None if scalars is None else np.asarray(scalars, float), clim)
+        self.run_later(self._apply_pending)
+
+    def _apply_pending(self) -> None:
+        if self._pending is None:
+            return
+        vertices, faces, scalars, clim = self._pending
+        self._pending = None
         topology_changed = (self.mesh is None or self.mesh.n_points != len(vertices)
                             or self.mesh.n_cells != len(faces))
         if topology_changed:
-            self.mesh = pv.PolyData.from_regular_faces(np.asarray(vertices, float),
-                                                       np.asarray(faces, np.int64))
-            self.mesh["field"] = (np.zeros(len(vertices)) if scalars is None
-                                  else np.asarray(scalars, float))
-            self.clim = clim
+            self.mesh = pv.PolyData.from_regular_faces(vertices, faces)
+            self.mesh["field"] = np.zeros(len(vertices)) if scalars is None else scalars
+            self._clim_shown = clim
             self._build()
         else:
-            self.mesh.points = np.asarray(vertices, float)
+            self.mesh.points = vertices
             if scalars is not None:
-                self.mesh["field"] = np.asarray(scalars, float)
-            if clim is not None and clim != self.clim:
-                self.clim = clim
+                self.mesh["field"] = scalars
+            if clim is not None and clim != self._clim_shown:
+                self._clim_shown = clim
                 self.actor.mapper.scalar_range = clim
-        self.request_render()
 
-    def request_render(self) -> None:
-        """Render in a turn of its own (at once without a :class:`TurnQueue`)."""
-        if self.turns is None:
+    def _rebuild(self) -> None:
+        if self.mesh is not None:
+            self._build()
+
+    def run(self, fn):
+        """Run ``fn()`` where the plotter may be touched, and return its value.
+
+        Off screen that is the render thread (this waits for it); for camera
+        changes and reads.
+        """
+        return self.canvas.call(fn) if self.canvas is not None else fn()
+
+    def run_later(self, fn) -> None:
+        """Change the scene with ``fn()`` (on the render thread, off screen), then render."""
+        if self.canvas is not None:
+            self.canvas.post(fn)
+        else:
+            fn()
+            self.request_render()
+
+    def request_render(self, urgent: bool = False) -> None:
+        """Render soon.
+
+        Off screen: at once, on the render thread. Natively: in a turn of its own
+        (at once if ``urgent`` or without a :class:`TurnQueue`).
+        """
+        if self.canvas is not None:
+            self.canvas.request_render()
+        elif self.turns is None or urgent:
             self.render_now()
         else:
             self.turns.add(("render", id(self)), self.render_now)
 
     def render_now(self) -> None:
-        """Render at once (and drop a render that was waiting)."""
+        """Render and show the picture before returning (and drop a render that was waiting)."""
         if self.turns is not None:
             self.turns.discard(("render", id(self)))
         if self.canvas is not None:
             self.canvas.refresh()
         else:
             self.plotter.render()
+
+    @property
+    def busy(self) -> bool:
+        """Whether a change or render of this view has not reached the screen yet."""
+        if self.canvas is not None:
+            return self.canvas.busy
+        return self.turns is not None and ("render", id(self)) in self.turns
 
     def _build(self) -> None:
         self.plotter.remove_actor("surface", render=False)
@@ -227,7 +291,7 @@ class SurfaceView(QWidget):
         # No smooth_shading: pyvista would draw a copy with normals, and the in-place
         # updates of ``self.mesh`` would never reach the screen.
         self.actor = self.plotter.add_mesh(
-            self.mesh, scalars="field", cmap=self.cmap, clim=self.clim, name="surface",
+            self.mesh, scalars="field", cmap=self.cmap, clim=self._clim_shown, name="surface",
             smooth_shading=False, reset_camera=False, show_scalar_bar=True,
             scalar_bar_args={"title": self.label, "color": "black", "vertical": True,
                              "position_x": 0.86, "position_y": 0.1, "width": 0.06,
@@ -237,15 +301,14 @@ class SurfaceView(QWidget):
         assert self.actor.mapper.dataset is self.mesh
 
     def image(self, scale: int = 1, transparent: bool = False) -> np.ndarray:
-        """A screenshot of the view, shape (h, w, 3 or 4), uint8."""
-        return self.plotter.screenshot(None, transparent_background=transparent,
-                                       return_img=True, scale=scale)
+        """A screenshot of the view with every change made so far, shape (h, w, 3 or 4), uint8."""
+        return self.run(lambda: self.plotter.screenshot(
+            None, transparent_background=transparent, return_img=True, scale=scale))
 
     def close_view(self) -> None:
-        """Close the render window (stops its timers); drop its waiting render and hover."""
+        """Close the render window (stops its timers); drop its waiting render."""
         if self.turns is not None:
-            for kind in ("render", "hover"):
-                self.turns.discard((kind, id(self)))
+            self.turns.discard(("render", id(self)))
         if self.canvas is not None:
             self.canvas.close()
         else:

@@ -7,15 +7,18 @@ spectrum field is handled here at once, from the eigenbasis already computed.
 
 from __future__ import annotations
 
+import gc
 import logging
+import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
-from PySide6.QtCore import QPoint, Qt, QTimer, Signal
+from PySide6.QtCore import QElapsedTimer, QPoint, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QImage, QKeySequence, QPainter
 from PySide6.QtWidgets import (
+    QApplication,
     QCheckBox,
     QComboBox,
     QDialog,
@@ -34,7 +37,7 @@ from PySide6.QtWidgets import (
 from superqt.utils import qdebounced
 
 from lbcore.analysis import field_values
-from lbcore.spectral import dna_distance, project, reconstruct, shape_dna
+from lbcore.spectral import dna_distance, reconstruct, shape_dna
 
 from .controls import FIELD_NAMES, ControlPanel
 from .spectrum import SpectrumPanel
@@ -88,11 +91,13 @@ class Truncation:
         The vertex coordinates' coefficients.
     """
 
-    def __init__(self, vectors: np.ndarray, coords: np.ndarray) -> None:
+    def __init__(self, vectors: np.ndarray, coords: np.ndarray, k: int = 0,
+                 value: np.ndarray | None = None) -> None:
         self.vectors = vectors
         self.coords = coords
-        self.k = 0
-        self.value = np.zeros((vectors.shape[0], coords.shape[1]))
+        self.k = int(k) if value is not None else 0
+        self.value = (np.zeros((vectors.shape[0], coords.shape[1])) if value is None
+                      else value)
 
     def __call__(self, k: int) -> np.ndarray:
         """The reconstruction with the first ``k`` modes, shape (n_vertices, 3), mm."""
@@ -134,12 +139,14 @@ class MainWindow(QMainWindow):
         self.operators = None
         self.eigenbasis = None
         self._coords = None  # Φᵀ B V, reused by every k
+        self._coefficients: dict[str, np.ndarray] | None = None  # Φᵀ B f of each field
         self._truncation: Truncation | None = None
         self.reference: dict[str, np.ndarray] | None = None
         self.top_view = False
         self.lock_ranges = False
         self.active_view = 0
         self.eigensolves = 0
+        self._gc_frozen = False
 
         self.controls = ControlPanel()
         self.controls.set_state(self.base)
@@ -166,6 +173,8 @@ class MainWindow(QMainWindow):
         for i, v in enumerate(self.views):
             gl.addWidget(v, i // 2, i % 2)
             v.picked.connect(self._picked)
+            if v.canvas is not None:
+                v.canvas.failed.connect(self._failed)
         self._link_cameras()
         self.spectrum = SpectrumPanel()
         right = QSplitter(Qt.Orientation.Vertical)
@@ -232,8 +241,12 @@ class MainWindow(QMainWindow):
     # -- cameras ----------------------------------------------------------------------
     def _link_cameras(self) -> None:
         first = self.views[0].plotter
-        for v in self.views[1:]:
-            v.plotter.camera = first.camera
+
+        def link() -> None:
+            for v in self.views[1:]:
+                v.plotter.camera = first.camera
+
+        self.views[0].run(link)
         for i, v in enumerate(self.views):
             v.interacted.connect(lambda i=i: self._camera_moved(i))
 
@@ -246,14 +259,19 @@ class MainWindow(QMainWindow):
     def reset_camera(self) -> None:
         """Frame the surface again, in the current 3-D or top view."""
         p = self.views[0].plotter
-        if self.top_view:
-            p.view_xy()
-            p.enable_parallel_projection()
-        else:
-            p.disable_parallel_projection()
-            p.view_vector((1.0, -1.6, 1.5), viewup=(0, 0, 1))
-        p.reset_camera()
-        p.camera.zoom(1.35)
+        top = self.top_view
+
+        def frame() -> None:
+            if top:
+                p.view_xy(render=False)
+                p.enable_parallel_projection()
+            else:
+                p.disable_parallel_projection()
+                p.view_vector((1.0, -1.6, 1.5), viewup=(0, 0, 1), render=False)
+            p.reset_camera(render=False)
+            p.camera.zoom(1.35)
+
+        self.views[0].run(frame)
         for v in self.views:
             v.request_render()
 
@@ -311,6 +329,7 @@ class MainWindow(QMainWindow):
             self.curvature = None
             self.eigenbasis = None
             self._coords = None
+            self._coefficients = None
             self._truncation = None
             self.views[0].show_surface(self.surface.vertices, self.surface.faces,
                                        self.surface.vertices[:, 2],
@@ -322,13 +341,14 @@ class MainWindow(QMainWindow):
             self.shown = self.pending
             self._show_fields()
         elif kind == "eigen":
-            ops, self.eigenbasis = payload
+            ops, self.eigenbasis, extra = payload
             if ops is not None:
                 self.operators = ops
             self.eigensolves += 1
-            self._truncation = None
-            self._coords = project(self.eigenbasis.vectors, self.operators.mass,
-                                   self.surface.vertices)
+            # The engine projected the basis (each projection reads all of it).
+            self._coords, self._coefficients = extra.coords, extra.coefficients
+            self._truncation = Truncation(self.eigenbasis.vectors, self._coords, extra.k,
+                                          extra.reconstruction)
             self._show_reconstruction()
             self.turns.add("spectrum", self._show_spectrum)
         elif kind == "done":
@@ -340,6 +360,16 @@ class MainWindow(QMainWindow):
         if (generation != self.runner.generation or self.eigenbasis is None
                 or self.curvature is None):
             return  # a newer request has started meanwhile; its own "done" will come
+        if any(v.busy for v in self.views):  # pictures still on their way to the screen
+            QTimer.singleShot(5, lambda: self._done(seconds, generation))
+            return
+        if not self._gc_frozen:
+            # Python's full garbage collection walks every object: ~250,000 here
+            # (Qt, VTK and matplotlib wrappers, nearly all made at start-up), 130 ms a
+            # pass, at moments no one chooses — a stall in the middle of a drag.
+            # Frozen, they are left out of every later collection.
+            gc.freeze()
+            self._gc_frozen = True
         self.statusBar().showMessage(
             f"ready: {self.surface.n_vertices:,} vertices, {self.eigenbasis.k} modes, "
             f"{self.curvature.method}, {seconds:.1f} s")
@@ -386,14 +416,14 @@ class MainWindow(QMainWindow):
             float(np.percentile(dist, 99.5)), 1e-3))
         view.show_surface(rec, self.surface.faces, dist, clim)
         if now:
-            view.render_now()
+            view.request_render(urgent=True)
 
     def _show_spectrum(self, eigenvalues: bool = True) -> None:
         """The chosen field's spectrum now, the eigenvalue plot in a later turn."""
         if self.eigenbasis is None or self.shown is None:
             return
         name = self.shown.field
-        coef = project(self.eigenbasis.vectors, self.operators.mass, self.field_values(name))
+        coef = self._coefficients[name]
         self.spectrum.show_coefficients(coef, self.shown.k, FIELD_NAMES[name], self.shown.kmax)
         self._show_distance(coef)
         if eigenvalues:
@@ -421,7 +451,7 @@ class MainWindow(QMainWindow):
 
     def _dna(self, name: str, coef: np.ndarray | None = None) -> np.ndarray:
         if coef is None:
-            coef = project(self.eigenbasis.vectors, self.operators.mass, self.field_values(name))
+            coef = self._coefficients[name]
         return shape_dna(self.eigenbasis.values, coef)
 
     def _view_changed(self) -> None:
@@ -487,9 +517,10 @@ class MainWindow(QMainWindow):
     def view_settings(self) -> dict:
         """The view part of a session."""
         cam = self.views[0].plotter.camera
-        return {"top_view": self.top_view, "lock_ranges": self.lock_ranges,
-                "camera": {"position": list(cam.position), "focal_point": list(cam.focal_point),
-                           "view_up": list(cam.up)}}
+        camera = self.views[0].run(lambda: {
+            "position": list(cam.position), "focal_point": list(cam.focal_point),
+            "view_up": list(cam.up)})
+        return {"top_view": self.top_view, "lock_ranges": self.lock_ranges, "camera": camera}
 
     def save_session(self, path: str | Path) -> None:
         """Write the session (raises ``ValueError`` with a message if it cannot)."""
@@ -508,12 +539,19 @@ class MainWindow(QMainWindow):
         cam = view.get("camera")
         if isinstance(cam, dict):
             try:
-                c = self.views[0].plotter.camera
-                c.position = tuple(float(x) for x in cam["position"])
-                c.focal_point = tuple(float(x) for x in cam["focal_point"])
-                c.up = tuple(float(x) for x in cam["view_up"])
+                where = [tuple(float(x) for x in cam[key])
+                         for key in ("position", "focal_point", "view_up")]
             except (KeyError, TypeError, ValueError):
-                pass
+                where = None
+            if where is not None:
+                c = self.views[0].plotter.camera
+
+                def place() -> None:
+                    c.position, c.focal_point, c.up = where
+
+                self.views[0].run(place)
+                for v in self.views:
+                    v.request_render()
         self.request()
 
     def _ask(self, fn, path: str) -> None:
@@ -592,6 +630,16 @@ class MainWindow(QMainWindow):
         if not pixmap.save(str(path), "PNG"):
             raise ValueError(f"cannot write {path}")
         return path
+
+    def settle(self, timeout_ms: int = 30_000) -> None:
+        """Run the waiting GUI tasks and wait until every view shows its latest picture."""
+        self.turns.flush()
+        timer = QElapsedTimer()
+        timer.start()
+        while any(v.busy for v in self.views) and timer.elapsed() < timeout_ms:
+            QApplication.processEvents()
+            time.sleep(0.001)
+        self.turns.flush()
 
     # -- closing ----------------------------------------------------------------------
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt's name

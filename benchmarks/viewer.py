@@ -67,13 +67,20 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
     # longest gap of the 10 ms timer meanwhile (the marker is moved in a later turn)
     view = w.views[3]
     rendered = {}
-    original = view.render_now
 
-    def render_now():
-        original()
+    def shown():
         rendered["t"] = time.perf_counter()
 
-    view.render_now = render_now
+    if view.canvas is not None:  # off screen: the picture arrives from the render thread
+        view.frame_shown.connect(shown)
+    else:
+        original = view.render_now
+
+        def render_now():
+            original()
+            shown()
+
+        view.render_now = render_now
     top = 300 if kmax >= 300 else kmax
     jumps = [5, 50, 150, top, 100, 7, 200, 30, 250, 100]
     drag = list(range(103, min(top, 160), 3))  # a slider dragged a few modes at a time
@@ -86,7 +93,7 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
         rendered.clear()
         t = time.perf_counter()
         w.controls.k.setValue(k)
-        wait_for(app, lambda: "t" in rendered and len(w.turns) == 0)
+        wait_for(app, lambda: "t" in rendered and len(w.turns) == 0 and not view.busy)
         times.append(rendered["t"] - t)
         pause = time.perf_counter()
         while time.perf_counter() - pause < 0.05:

@@ -180,7 +180,7 @@ def test_memory_stays_flat_over_200_updates(window, qtbot):
     for i in range(200):
         window.controls.k.setValue(1 + i % 60)
         window._show_fields()
-        window.turns.flush()  # every update rendered
+        window.settle()  # every update rendered
     qtbot.wait(10)
     grown = (proc.memory_info().rss - start) / 2**20
     assert grown < 40, f"{grown:.1f} MiB"
@@ -266,6 +266,23 @@ def test_first_modes_arrive_before_the_full_basis():
         assert partial.max_residual <= 1e-6
     assert [kind for kind, _ in items if kind not in ("stage", "eigen")] == [
         "surface", "curvature", "done"]
+    # the engine projects each basis for the window: coordinates, fields, and the
+    # reconstruction at the state's k
+    from lbcore.analysis import field_values
+    from lbcore.spectral import project, reconstruct
+
+    surface = next(p for kind, p in items if kind == "surface")
+    curvature = next(p for kind, p in items if kind == "curvature")
+    mass = ops[0].mass
+    for _, basis, extra in (p for k, p in items if k == "eigen"):
+        np.testing.assert_allclose(extra.coords, project(basis.vectors, mass, surface.vertices),
+                                   atol=1e-12)
+        for name in ("gaussian", "mean", "thickness"):
+            np.testing.assert_allclose(extra.coefficients[name], project(
+                basis.vectors, mass, field_values(surface, curvature, name)), atol=1e-12)
+        assert extra.k == min(st.k, basis.k)
+        np.testing.assert_allclose(extra.reconstruction,
+                                   reconstruct(basis.vectors, extra.coords, extra.k), atol=1e-12)
 
 
 def test_turn_queue_runs_one_task_per_turn_latest_per_key(qtbot):
@@ -309,7 +326,8 @@ def test_eigenbases_cross_the_pipe_in_pieces_and_arrive_whole():
             there.send(message)
 
     def produce():
-        for item in [("stage", 3, "x"), ("eigen", 3, ("ops", basis)), ("done", 3, 1.5)]:
+        for item in [("stage", 3, "x"), ("eigen", 3, ("ops", basis, "extra")),
+                     ("done", 3, 1.5)]:
             engine.send_item(Counting(), item)
         there.close()
 
@@ -325,8 +343,9 @@ def test_eigenbases_cross_the_pipe_in_pieces_and_arrive_whole():
     assert sent.count("eigen-part") == 3  # 7 columns in pieces of 3
     kinds = [k for k, _, _ in got]
     assert kinds == ["stage", "eigen", "done", "exit"]
-    ops, back = got[1][2]
-    assert ops == "ops" and back.solver == "block" and back.max_residual == 1e-9
+    ops, back, extra = got[1][2]
+    assert ops == "ops" and extra == "extra"
+    assert back.solver == "block" and back.max_residual == 1e-9
     np.testing.assert_array_equal(back.vectors, basis.vectors)
     np.testing.assert_array_equal(back.values, basis.values)
 
@@ -346,6 +365,7 @@ def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
     for dx in range(0, 80, 10):
         qtbot.mouseMove(w, centre + QPoint(dx, dx // 3))
     qtbot.mouseRelease(w, Qt.MouseButton.LeftButton, pos=centre + QPoint(80, 26))
+    window.settle()  # the camera moves on the render thread
     assert np.linalg.norm(np.array(cam.position) - before) > 1e-3
     qtbot.waitUntil(lambda: len(window.turns) == 0, timeout=5000)
     assert np.abs(window.views[3].image().astype(float) - other).mean() > 1  # linked
@@ -357,19 +377,20 @@ def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
                      QPoint(0, 120), Qt.MouseButton.NoButton, Qt.KeyboardModifier.NoModifier,
                      Qt.ScrollPhase.NoScrollPhase, False)
     w.wheelEvent(ev)
+    window.settle()
     assert cam.distance < dist
     # P over the middle of the surface shows that vertex's values
     window.reset_camera()
-    window.turns.flush()
+    window.settle()
     qtbot.mouseMove(w, centre)
     qtbot.keyClick(w, Qt.Key.Key_P)
     assert window.info.text().startswith("vertex ")
     # hovering shows the vertex under the mouse too: the one nearest the picked point
-    window.turns.flush()  # hovers still waiting from the moves above
+    window.settle()  # hovers still waiting from the moves above
     window.info.setText("")
     qtbot.mouseMove(w, centre + QPoint(5, 3))
-    qtbot.waitUntil(lambda: window.info.text().startswith("vertex ") and not len(window.turns),
-                    timeout=5000)
+    qtbot.waitUntil(lambda: window.info.text().startswith("vertex ") and not len(window.turns)
+                    and not any(v.busy for v in window.views), timeout=5000)
     idx = int(window.info.text().split()[1].rstrip(":"))
     point = w.world_point(QPointF(centre + QPoint(5, 3)))
     nearest = int(np.argmin(np.linalg.norm(window.surface.vertices - point, axis=1)))
