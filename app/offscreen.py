@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 import pyvista as pv
-from PySide6.QtCore import QPointF, Qt, Signal
+from PySide6.QtCore import QPointF, Qt, QTimer, Signal
 from PySide6.QtGui import QImage, QPainter
 from PySide6.QtWidgets import QSizePolicy, QWidget
 from vtkmodules.util.numpy_support import vtk_to_numpy
@@ -150,7 +150,7 @@ class OffscreenCanvas(QWidget):
     hovered = Signal(QPointF)
     frame_shown = Signal()
     failed = Signal(str)
-    _frame = Signal(object)  # render thread → GUI thread (queued)
+    _frame = Signal(object, bool)  # render thread → GUI thread (queued): picture, quick
 
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -170,6 +170,18 @@ class OffscreenCanvas(QWidget):
         self._cursor = QPointF(0, 0)
         self._closed = False
         self._frame.connect(self._show_frame, Qt.ConnectionType.QueuedConnection)
+        self._quick = False
+        #: Called on the render thread before each render with ``full`` (False for a
+        #: quick render); a view switches between its full and coarse mesh there.
+        self.before_render: Callable[[bool], None] | None = None
+        #: ``map_point(actor, point_id)``: the vertex a pick on ``actor`` means (or
+        #: ``None``); render thread.
+        self.map_point: Callable[[object, int], int | None] | None = None
+        self.still_delay_ms = 250
+        self._still = QTimer(self)
+        self._still.setSingleShot(True)
+        self._still.setInterval(self.still_delay_ms)
+        self._still.timeout.connect(self.request_render)
         self.plotter = pv.Plotter(off_screen=True, window_size=(400, 300))
         self._iren = vtkGenericRenderWindowInteractor()
         # The OpenGL context is made on the render thread, by the first render there.
@@ -184,13 +196,17 @@ class OffscreenCanvas(QWidget):
         self._iren.EnableRenderOff()  # the style must not render on the caller's thread
 
     # -- work on the render thread ----------------------------------------------------
-    def post(self, job: Callable[[], object], render: bool = True) -> None:
-        """Run ``job()`` on the render thread, then render if ``render``."""
+    def post(self, job: Callable[[], object], render: bool = True, quick: bool = False) -> None:
+        """Run ``job()`` on the render thread, then render if ``render``.
+
+        ``quick``: see :meth:`request_render`.
+        """
         if self._closed:
             return
         with self._jobs_lock:
             self._jobs.append(job)
             self._dirty = self._dirty or render
+            self._quick = self._quick or (render and quick)
         self._thread.schedule(self)
 
     def call(self, fn: Callable[[], Any], timeout: float = 60.0) -> Any:
@@ -213,33 +229,41 @@ class OffscreenCanvas(QWidget):
         self._thread.schedule(self)
         return done.result(timeout)
 
-    def request_render(self) -> None:
-        """Render on the render thread soon (requests collapse until it starts)."""
+    def request_render(self, quick: bool = False) -> None:
+        """Render on the render thread soon (requests collapse until it starts).
+
+        ``quick``: a render while the user interacts — :attr:`before_render` is
+        told so (a view may draw less) — followed by a full one once quick ones
+        have paused for :attr:`still_delay_ms`.
+        """
         if self._closed:
             return
         with self._jobs_lock:
             self._dirty = True
+            self._quick = self._quick or quick
         self._thread.schedule(self)
 
     @property
     def busy(self) -> bool:
         """Whether jobs, a render or a picture on its way to the screen are pending."""
         with self._jobs_lock:
-            return bool(self._jobs) or self._dirty or self._serving or self._in_flight > 0
+            return (bool(self._jobs) or self._dirty or self._serving or self._in_flight > 0
+                    or self._still.isActive())
 
     def _serve(self) -> None:
         """The render thread's turn for this canvas: its jobs, then one render."""
         with self._jobs_lock:
             jobs, self._jobs = self._jobs, []
             dirty, self._dirty = self._dirty, False
+            quick, self._quick = self._quick, False
             self._serving = True
         try:
-            self._run_jobs(jobs, dirty)
+            self._run_jobs(jobs, dirty, quick)
         finally:
             with self._jobs_lock:
                 self._serving = False
 
-    def _run_jobs(self, jobs: list[Callable[[], object]], dirty: bool) -> None:
+    def _run_jobs(self, jobs: list[Callable[[], object]], dirty: bool, quick: bool) -> None:
         for job in jobs:
             try:
                 job()
@@ -248,11 +272,13 @@ class OffscreenCanvas(QWidget):
                 text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
                 self.failed.emit(f"{type(exc).__name__}: {text}")
         if dirty and not self._closed:
+            if self.before_render is not None:
+                self.before_render(not quick)
             self.plotter.render()
             image = self._grab()
             with self._jobs_lock:
                 self._in_flight += 1
-            self._frame.emit(image)
+            self._frame.emit(image, quick)
 
     def _grab(self) -> QImage:
         w, h = self.plotter.ren_win.GetSize()
@@ -261,11 +287,13 @@ class OffscreenCanvas(QWidget):
         return QImage(rgb.data, w, h, 3 * w, QImage.Format.Format_RGB888).copy()
 
     # -- drawing (GUI thread) -----------------------------------------------------------
-    def _show_frame(self, image: QImage) -> None:
+    def _show_frame(self, image: QImage, quick: bool) -> None:
         with self._jobs_lock:
             self._in_flight -= 1
         if self._closed:
             return
+        if quick:
+            self._still.start()  # (again): the full picture once quick ones pause
         image.setDevicePixelRatio(self.devicePixelRatioF())
         self._image = image
         self.repaint()
@@ -277,7 +305,15 @@ class OffscreenCanvas(QWidget):
             return
         with self._jobs_lock:
             self._dirty = False
-        image = self.call(lambda: (self.plotter.render(), self._grab())[1])
+        self._still.stop()
+
+        def full() -> QImage:
+            if self.before_render is not None:
+                self.before_render(True)
+            self.plotter.render()
+            return self._grab()
+
+        image = self.call(full)
         image.setDevicePixelRatio(self.devicePixelRatioF())
         self._image = image
         self.repaint()
@@ -320,7 +356,7 @@ class OffscreenCanvas(QWidget):
             info()
             getattr(self._iren, name)()
 
-        self.post(job, render)
+        self.post(job, render, quick=True)
 
     def mousePressEvent(self, event) -> None:  # noqa: N802 - Qt's name
         """Start a camera drag (left: rotate, middle: pan, right: zoom)."""
@@ -396,9 +432,9 @@ class OffscreenCanvas(QWidget):
 
         def pick() -> None:
             where = latest() if latest is not None else pos
-            picker = self._pick(where.x() * ratio, where.y() * ratio)
-            if picker is not None and picker.GetPointId() >= 0:
-                report(int(picker.GetPointId()))
+            idx = self._picked_vertex(self._pick(where.x() * ratio, where.y() * ratio))
+            if idx is not None:
+                report(idx)
 
         self.post(pick, render=False)
 
@@ -406,12 +442,15 @@ class OffscreenCanvas(QWidget):
         """The index of the vertex under widget position ``pos``, or ``None``."""
         x, y = self._display(pos)
 
-        def pick() -> int | None:
-            picker = self._pick(x, y)
-            return None if picker is None or picker.GetPointId() < 0 else int(
-                picker.GetPointId())
+        return self.call(lambda: self._picked_vertex(self._pick(x, y)))
 
-        return self.call(pick)
+    def _picked_vertex(self, picker: vtkPointPicker | None) -> int | None:
+        if picker is None or picker.GetPointId() < 0:
+            return None
+        idx = int(picker.GetPointId())
+        if self.map_point is not None:
+            return self.map_point(picker.GetActor(), idx)
+        return idx
 
     def close(self) -> bool:  # noqa: D102 - QWidget.close, plus the render window
         if not self._closed:

@@ -131,6 +131,8 @@ class SurfaceView(QWidget):
             self.canvas.pick_requested.connect(self._on_pick)
             self.canvas.hovered.connect(self._on_hover)
             self.canvas.frame_shown.connect(self.frame_shown)
+            self.canvas.before_render = self._detail
+            self.canvas.map_point = self._mesh_vertex
             widget = self.canvas
         else:
             from pyvistaqt import QtInteractor
@@ -157,8 +159,11 @@ class SurfaceView(QWidget):
         self._hover_waiting = False
         # The scene (off screen: touched on the render thread only).
         self.mesh: pv.PolyData | None = None
+        self.coarse_mesh: pv.PolyData | None = None
+        self._coarse_ids: np.ndarray | None = None
         self._clim_shown: tuple[float, float] | None = None
         self.actor = None
+        self.coarse_actor = None
         if self.canvas is None:
             self.plotter.enable_point_picking(self._on_pick, show_message=False,
                                               show_point=False, use_picker=True,
@@ -201,24 +206,41 @@ class SurfaceView(QWidget):
             self.run_later(self._rebuild)
 
     def show_surface(self, vertices: np.ndarray, faces: np.ndarray,
-                     scalars: np.ndarray | None, clim: tuple[float, float] | None) -> None:
-        """Show new points/scalars; the actor is rebuilt only for a new topology.
+                     scalars: np.ndarray | None, clim: tuple[float, float] | None,
+                     coarse: tuple[np.ndarray, np.ndarray] | None = None,
+                     quick: bool = False) -> None:
+        """Show new points/scalars; the actors are rebuilt only for a new topology.
 
         Off screen, the scene changes on the render thread (a job per call; a job
         finding a newer call's data already waiting shows those and the next one
         has nothing left to do).
+
+        Parameters
+        ----------
+        vertices : ndarray, shape (n, 3)
+        faces : ndarray, shape (f, 3)
+        scalars : ndarray, shape (n,), optional
+        clim : (float, float), optional
+            Colour range (``None`` keeps the current one).
+        coarse : (ndarray (m,), ndarray (g, 3)), optional
+            A subset of the vertices and its triangles
+            (:func:`lbcore.mesh.lattice_subset`), drawn instead of the mesh by
+            quick renders (off screen only).
+        quick : bool
+            Render the coarse mesh now and the full one once updates pause.
         """
         if clim is not None:
             self.clim = clim
         self.n_points = len(vertices)
         self._pending = (np.asarray(vertices, float), np.asarray(faces, np.int64),
-                         None if scalars is None else np.asarray(scalars, float), clim)
-        self.run_later(self._apply_pending)
+                         None if scalars is None else np.asarray(scalars, float), clim,
+                         coarse)
+        self.run_later(self._apply_pending, quick)
 
     def _apply_pending(self) -> None:
         if self._pending is None:
             return
-        vertices, faces, scalars, clim = self._pending
+        vertices, faces, scalars, clim, coarse = self._pending
         self._pending = None
         topology_changed = (self.mesh is None or self.mesh.n_points != len(vertices)
                             or self.mesh.n_cells != len(faces))
@@ -226,14 +248,42 @@ class SurfaceView(QWidget):
             self.mesh = pv.PolyData.from_regular_faces(vertices, faces)
             self.mesh["field"] = np.zeros(len(vertices)) if scalars is None else scalars
             self._clim_shown = clim
+            self._coarse_ids = None
+            self.coarse_mesh = None
+            if coarse is not None and self.canvas is not None:
+                self._coarse_ids = np.asarray(coarse[0], np.int64)
+                self.coarse_mesh = pv.PolyData.from_regular_faces(
+                    vertices[self._coarse_ids], np.asarray(coarse[1], np.int64))
+                self.coarse_mesh["field"] = self.mesh["field"][self._coarse_ids]
             self._build()
         else:
             self.mesh.points = vertices
             if scalars is not None:
                 self.mesh["field"] = scalars
+            if self.coarse_mesh is not None:
+                self.coarse_mesh.points = vertices[self._coarse_ids]
+                if scalars is not None:
+                    self.coarse_mesh["field"] = scalars[self._coarse_ids]
             if clim is not None and clim != self._clim_shown:
                 self._clim_shown = clim
                 self.actor.mapper.scalar_range = clim
+                if self.coarse_actor is not None:
+                    self.coarse_actor.mapper.scalar_range = clim
+
+    def _detail(self, full: bool) -> None:
+        """Draw the full mesh or the coarse one (render thread)."""
+        if self.coarse_actor is None:
+            return
+        self.actor.SetVisibility(full)
+        self.coarse_actor.SetVisibility(not full)
+
+    def _mesh_vertex(self, actor, point_id: int) -> int | None:
+        """The mesh vertex of a picked point of either actor (render thread)."""
+        if self.mesh is None or point_id < 0:
+            return None
+        if actor is not None and actor is self.coarse_actor and self._coarse_ids is not None:
+            return int(self._coarse_ids[point_id]) if point_id < len(self._coarse_ids) else None
+        return point_id if point_id < self.mesh.n_points else None
 
     def _rebuild(self) -> None:
         if self.mesh is not None:
@@ -247,22 +297,26 @@ class SurfaceView(QWidget):
         """
         return self.canvas.call(fn) if self.canvas is not None else fn()
 
-    def run_later(self, fn) -> None:
-        """Change the scene with ``fn()`` (on the render thread, off screen), then render."""
-        if self.canvas is not None:
-            self.canvas.post(fn)
-        else:
-            fn()
-            self.request_render()
+    def run_later(self, fn, quick: bool = False) -> None:
+        """Change the scene with ``fn()`` (on the render thread, off screen), then render.
 
-    def request_render(self, urgent: bool = False) -> None:
-        """Render soon.
-
-        Off screen: at once, on the render thread. Natively: in a turn of its own
-        (at once if ``urgent`` or without a :class:`TurnQueue`).
+        ``quick``: see :meth:`request_render`.
         """
         if self.canvas is not None:
-            self.canvas.request_render()
+            self.canvas.post(fn, quick=quick)
+        else:
+            fn()
+            self.request_render(urgent=quick)
+
+    def request_render(self, urgent: bool = False, quick: bool = False) -> None:
+        """Render soon.
+
+        Off screen: at once, on the render thread; ``quick`` draws the coarse mesh
+        (if one was given) and the full one once quick renders pause. Natively: in
+        a turn of its own (at once if ``urgent`` or without a :class:`TurnQueue`).
+        """
+        if self.canvas is not None:
+            self.canvas.request_render(quick=quick)
         elif self.turns is None or urgent:
             self.render_now()
         else:
@@ -290,6 +344,8 @@ class SurfaceView(QWidget):
             self.plotter.remove_scalar_bar()
         # No smooth_shading: pyvista would draw a copy with normals, and the in-place
         # updates of ``self.mesh`` would never reach the screen.
+        self.plotter.remove_actor("coarse", render=False)
+        self.coarse_actor = None
         self.actor = self.plotter.add_mesh(
             self.mesh, scalars="field", cmap=self.cmap, clim=self._clim_shown, name="surface",
             smooth_shading=False, reset_camera=False, show_scalar_bar=True,
@@ -299,11 +355,22 @@ class SurfaceView(QWidget):
                              "label_font_size": 12, "n_labels": 5},
         )
         assert self.actor.mapper.dataset is self.mesh
+        if self.coarse_mesh is not None:
+            self.coarse_actor = self.plotter.add_mesh(
+                self.coarse_mesh, scalars="field", cmap=self.cmap, clim=self._clim_shown,
+                name="coarse", smooth_shading=False, reset_camera=False,
+                show_scalar_bar=False)
+            self.coarse_actor.mapper.lookup_table = self.actor.mapper.lookup_table
+            self.coarse_actor.SetVisibility(False)
 
     def image(self, scale: int = 1, transparent: bool = False) -> np.ndarray:
         """A screenshot of the view with every change made so far, shape (h, w, 3 or 4), uint8."""
-        return self.run(lambda: self.plotter.screenshot(
-            None, transparent_background=transparent, return_img=True, scale=scale))
+        def shot() -> np.ndarray:
+            self._detail(True)
+            return self.plotter.screenshot(None, transparent_background=transparent,
+                                           return_img=True, scale=scale)
+
+        return self.run(shot)
 
     def close_view(self) -> None:
         """Close the render window (stops its timers); drop its waiting render."""

@@ -37,6 +37,7 @@ from PySide6.QtWidgets import (
 from superqt.utils import qdebounced
 
 from lbcore.analysis import field_values
+from lbcore.mesh import lattice_subset
 from lbcore.spectral import dna_distance, reconstruct, shape_dna
 
 from .controls import FIELD_NAMES, ControlPanel
@@ -74,6 +75,11 @@ class ExportDialog(QDialog):
         buttons.accepted.connect(self.accept)
         buttons.rejected.connect(self.reject)
         form.addRow(buttons)
+
+
+#: Meshes above this many vertices are drawn from a lattice subset of at most this
+#: many while the user interacts (k changes, camera drags); the full mesh follows.
+QUICK_VERTICES = 6_000
 
 
 class Truncation:
@@ -147,6 +153,7 @@ class MainWindow(QMainWindow):
         self.active_view = 0
         self.eigensolves = 0
         self._gc_frozen = False
+        self._coarse: tuple[np.ndarray, np.ndarray] | None = None
 
         self.controls = ControlPanel()
         self.controls.set_state(self.base)
@@ -254,7 +261,7 @@ class MainWindow(QMainWindow):
         self.active_view = source
         for j, v in enumerate(self.views):
             if j != source:
-                v.request_render()
+                v.request_render(quick=True)
 
     def reset_camera(self) -> None:
         """Frame the surface again, in the current 3-D or top view."""
@@ -331,9 +338,10 @@ class MainWindow(QMainWindow):
             self._coords = None
             self._coefficients = None
             self._truncation = None
+            self._coarse = self._display_subset()
             self.views[0].show_surface(self.surface.vertices, self.surface.faces,
                                        self.surface.vertices[:, 2],
-                                       robust_range(self.surface.vertices[:, 2]))
+                                       robust_range(self.surface.vertices[:, 2]), self._coarse)
             if self.shown is None:
                 self.reset_camera()
         elif kind == "curvature":
@@ -390,13 +398,27 @@ class MainWindow(QMainWindow):
             return
         v, f = self.surface.vertices, self.surface.faces
         k = self.curvature.gaussian
-        self.views[1].show_surface(v, f, k, self._range(self.views[1], k))
+        self.views[1].show_surface(v, f, k, self._range(self.views[1], k), self._coarse)
         name = self.shown.field if self.shown else "mean"
         name = "mean" if name == "gaussian" else name
         label = FIELD_UNITS[name]
         self.views[2].set_title(f"(c) {FIELD_NAMES[name]}", label)
         values = self.field_values(name)
-        self.views[2].show_surface(v, f, values, self._range(self.views[2], values))
+        self.views[2].show_surface(v, f, values, self._range(self.views[2], values),
+                                   self._coarse)
+
+    def _display_subset(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The lattice subset quick renders draw (``None`` for small meshes)."""
+        n = self.surface.n_vertices
+        grid = self.pending.grid if self.pending is not None else None
+        if n <= QUICK_VERTICES or grid is None:
+            return None
+        step = 2
+        while n / step**2 > QUICK_VERTICES:
+            step += 1
+        if len(lattice_subset(grid, 1)[0]) != n:  # not the lattice mesh of that grid
+            return None
+        return lattice_subset(grid, step)
 
     def _show_reconstruction(self, now: bool = False) -> None:
         """Update view (d) for the current k; ``now`` renders it in this turn."""
@@ -414,9 +436,8 @@ class MainWindow(QMainWindow):
                        f"RMS {np.sqrt(np.mean(dist**2)):.1f} µm")
         clim = view.clim if (self.lock_ranges and view.clim) else (0.0, max(
             float(np.percentile(dist, 99.5)), 1e-3))
-        view.show_surface(rec, self.surface.faces, dist, clim)
-        if now:
-            view.request_render(urgent=True)
+        # A k change draws the coarse mesh at once, the full one when k stops moving.
+        view.show_surface(rec, self.surface.faces, dist, clim, self._coarse, quick=now)
 
     def _show_spectrum(self, eigenvalues: bool = True) -> None:
         """The chosen field's spectrum now, the eigenvalue plot in a later turn."""

@@ -68,8 +68,8 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
     view = w.views[3]
     rendered = {}
 
-    def shown():
-        rendered["t"] = time.perf_counter()
+    def shown():  # the first picture with the new k (a quick one; the full one follows)
+        rendered.setdefault("t", time.perf_counter())
 
     if view.canvas is not None:  # off screen: the picture arrives from the render thread
         view.frame_shown.connect(shown)

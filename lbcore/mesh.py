@@ -18,6 +18,7 @@ __all__ = [
     "DENSITIES",
     "grid_for_density",
     "disk_mesh",
+    "lattice_subset",
     "edges_of",
     "boundary_vertices",
     "mesh_quality",
@@ -71,14 +72,69 @@ def disk_mesh(grid: int, radius: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
     if not isinstance(grid, (int, np.integer)) or not 2 <= grid <= 400:
         raise ValueError(f"grid must be an integer from 2 to 400 steps, got {grid!r}")
     n = int(grid)
+    inside, number = _lattice(n)
+    ii, jj = _lattice_coordinates(n)
+    h = radius / n
+    xy = np.column_stack([ii[inside] * h, jj[inside] * h]).astype(float)
+    return xy, _lattice_faces(number)
+
+
+def lattice_subset(grid: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every ``step``-th lattice point of :func:`disk_mesh` and their triangulation.
+
+    The points ``(i, j)`` of the mesh's lattice with ``i`` and ``j`` multiples of
+    ``step`` form the same kind of lattice, ``step`` times coarser, triangulated the
+    same way. The viewer draws it while the user interacts (1/step² of the
+    triangles); its vertices are mesh vertices, so every value shown on it is exact.
+
+    Parameters
+    ----------
+    grid : int
+        The mesh's lattice steps across the radius (as for :func:`disk_mesh`).
+    step : int
+        Take every ``step``-th point along each axis, ``1 <= step <= grid``.
+
+    Returns
+    -------
+    ids : ndarray, shape (m,), int64
+        Indices of the kept vertices into the mesh's vertices, ascending.
+    faces : ndarray, shape (f, 3), int64
+        Triangles on the kept vertices, as indices into ``ids``, counter-clockwise.
+
+    Raises
+    ------
+    ValueError
+        If ``step`` is out of range.
+    """
+    n = int(grid)
+    if not isinstance(step, (int, np.integer)) or not 1 <= step <= n:
+        raise ValueError(f"step must be an integer from 1 to {n}, got {step!r}")
+    inside, number = _lattice(n)
+    keep = (np.arange(-n, n + 1) % step) == 0
+    coarse = inside[np.ix_(keep, keep)]
+    ids = number[np.ix_(keep, keep)][coarse]
+    local = -np.ones(coarse.shape, dtype=np.int64)
+    local[coarse] = np.arange(int(coarse.sum()))
+    return ids, _lattice_faces(local)
+
+
+def _lattice_coordinates(n: int) -> tuple[np.ndarray, np.ndarray]:
     idx = np.arange(-n, n + 1)
     jj, ii = np.meshgrid(idx, idx, indexing="ij")  # jj rows (y), ii columns (x)
+    return ii, jj
+
+
+def _lattice(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The disk's lattice points: a mask and their vertex numbers (−1 outside)."""
+    ii, jj = _lattice_coordinates(n)
     inside = ii**2 + jj**2 <= n * n
     number = -np.ones(inside.shape, dtype=np.int64)
     number[inside] = np.arange(int(inside.sum()))
-    h = radius / n
-    xy = np.column_stack([ii[inside] * h, jj[inside] * h]).astype(float)
+    return inside, number
 
+
+def _lattice_faces(number: np.ndarray) -> np.ndarray:
+    """Triangles of a lattice given its vertex numbers (−1 outside), shape (f, 3)."""
     # Cell (r, c) has corners a=(r,c), b=(r,c+1), c=(r+1,c+1), d=(r+1,c) in (row, col).
     a = number[:-1, :-1]
     b = number[:-1, 1:]
@@ -100,8 +156,7 @@ def disk_mesh(grid: int, radius: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
     ):
         m = three & miss
         tris.append(np.column_stack([p[m], q[m], r[m]]))
-    faces = np.concatenate(tris).astype(np.int64)
-    return xy, faces
+    return np.concatenate(tris).astype(np.int64)
 
 
 def edges_of(faces: np.ndarray) -> np.ndarray:

@@ -1,7 +1,14 @@
 import numpy as np
 import pytest
 
-from lbcore.mesh import DENSITIES, boundary_vertices, disk_mesh, edges_of, mesh_quality
+from lbcore.mesh import (
+    DENSITIES,
+    boundary_vertices,
+    disk_mesh,
+    edges_of,
+    lattice_subset,
+    mesh_quality,
+)
 
 
 @pytest.mark.parametrize("count, grid", sorted(DENSITIES.items()))
@@ -33,3 +40,28 @@ def test_mesh_is_an_oriented_disk_without_slivers(grid):
 def test_bad_grid():
     with pytest.raises(ValueError, match="grid must be an integer from 2 to 400"):
         disk_mesh(1)
+
+
+def test_lattice_subset_is_the_coarser_lattice_mesh():
+    for grid in (40, 80, 120):
+        xy, _ = disk_mesh(grid)
+        ids, faces = lattice_subset(grid, 2)
+        coarse_xy, coarse_faces = disk_mesh(grid // 2)
+        np.testing.assert_array_equal(xy[ids], coarse_xy)  # the same points, same order
+        np.testing.assert_array_equal(faces, coarse_faces)
+    # an odd grid: every lattice point with both indices multiples of 3, no other
+    grid, step = 45, 3
+    xy, _ = disk_mesh(grid)
+    ids, faces = lattice_subset(grid, step)
+    q = np.rint(xy / (5.0 / grid)).astype(int)
+    np.testing.assert_array_equal(ids, np.flatnonzero((q % step == 0).all(axis=1)))
+    p = xy[ids][faces]
+    u, v = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = 0.5 * (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    assert area.min() > 0  # counter-clockwise, none degenerate
+    assert set(np.unique(faces)) == set(range(len(ids)))
+    one, all_faces = lattice_subset(grid, 1)
+    np.testing.assert_array_equal(one, np.arange(len(xy)))
+    np.testing.assert_array_equal(all_faces, disk_mesh(grid)[1])
+    with pytest.raises(ValueError, match="step"):
+        lattice_subset(grid, 0)

@@ -500,3 +500,53 @@ def test_spectrum_axes_are_redrawn_only_when_the_data_leave_them(qtbot):
     assert panel.eigenvalues.ax.get_ylim()[1] >= weyl.max()
     panel.show_coefficients(coef * 1e3, 10, "H", modes)  # leaves the axes: redrawn
     assert draws["n"] == first + 1
+
+
+def test_quick_renders_draw_the_lattice_subset_then_the_full_mesh(qtbot):
+    from PySide6.QtCore import QPointF
+
+    from app.views import SurfaceView
+    from lbcore.mesh import disk_mesh, lattice_subset
+
+    view = SurfaceView("quick", "z (mm)", backend="image")
+    qtbot.addWidget(view)
+    view.resize(400, 300)
+    view.show()
+    qtbot.waitExposed(view)
+    xy, faces = disk_mesh(30)
+    v = np.column_stack([xy, -0.05 * (xy**2).sum(axis=1)])
+    ids, coarse_faces = lattice_subset(30, 3)
+    view.show_surface(v, faces, v[:, 2], (float(v[:, 2].min()), 0.0), (ids, coarse_faces))
+    view.run(view.plotter.reset_camera)
+    seen = []
+    view.frame_shown.connect(lambda: seen.append(view.run(
+        lambda: (view.actor.GetVisibility(), view.coarse_actor.GetVisibility()))))
+    qtbot.waitUntil(lambda: not view.busy, timeout=10_000)
+    assert seen[-1] == (True, False)  # a plain update draws the full mesh
+    seen.clear()
+    bumped = v.copy()
+    bumped[:, 2] += 0.3 * np.exp(-((xy - 1.0) ** 2).sum(axis=1))
+    view.show_surface(bumped, faces, bumped[:, 2], (float(v[:, 2].min()), 0.3),
+                      (ids, coarse_faces), quick=True)
+    qtbot.waitUntil(lambda: len(seen) >= 1, timeout=10_000)
+    assert seen[0] == (False, True)  # the quick picture: the coarse mesh
+    # its vertices are mesh vertices, with their exact values and the same colours
+    np.testing.assert_array_equal(view.coarse_mesh.points, bumped[ids])
+    np.testing.assert_array_equal(view.coarse_mesh["field"], bumped[ids, 2])
+    assert view.coarse_actor.mapper.lookup_table is view.actor.mapper.lookup_table
+    assert view.coarse_actor.mapper.scalar_range == view.actor.mapper.scalar_range == (
+        pytest.approx(float(v[:, 2].min())), pytest.approx(0.3))
+    # a pick on the coarse mesh names the mesh vertex
+    centre = QPointF(view.canvas.width() / 2, view.canvas.height() / 2)
+    view.run(lambda: view._detail(False))
+    idx = view.canvas.vertex_at(centre)
+    assert idx is not None and idx in set(ids.tolist())
+    point = view.canvas.world_point(centre)
+    assert np.linalg.norm(bumped[idx] - point) < 3 * 5.0 / 30 * 1.5
+    qtbot.waitUntil(lambda: not view.busy, timeout=10_000)  # then the full mesh
+    assert seen[-1] == (True, False) and len(seen) == 2
+    # screenshots are always of the full mesh
+    view.run(lambda: view._detail(False))
+    full = view.image()
+    assert view.run(lambda: view.actor.GetVisibility()) and picture_ok(full) is not None
+    view.close_view()
