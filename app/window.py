@@ -205,7 +205,9 @@ class MainWindow(QMainWindow):
         self.controls.reset.clicked.connect(self.reset_to_preset)
         self.spectrum.pin_requested.connect(self.pin_reference)
         self.spectrum.unpin.clicked.connect(self.clear_reference)
-        self._debounced_request = qdebounced(self.request, timeout=150)
+        # A drag sends its latest value once it pauses for this long (the engine drops
+        # superseded work between stages anyway).
+        self._debounced_request = qdebounced(self.request, timeout=80)
         self._build_menus()
         self._sync = sync
         self.pending: ViewerState | None = None

@@ -59,7 +59,7 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
     w.runner.result.connect(stamp)
     timer.start()
     t0 = time.perf_counter()
-    w.controls.sliders["h0"].setValue(0.3)  # debounced 150 ms, then the worker runs
+    w.controls.sliders["h0"].setValue(0.3)  # debounced 80 ms, then the worker runs
     wait_for(app, lambda: done["n"] >= 2)
     timer.stop()
     geometry_gaps = list(gaps)

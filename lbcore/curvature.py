@@ -28,7 +28,9 @@ paper is written with ``p_i − p_j``; we use ``p_j − p_i`` to get that sign.
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,9 +112,10 @@ def _tangent_frames(normals: np.ndarray, towards: np.ndarray) -> tuple[np.ndarra
     return e1, e2
 
 
-def _first_neighbour_direction(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def _first_neighbour_direction(vertices: np.ndarray, faces: np.ndarray,
+                               edges: np.ndarray | None = None) -> np.ndarray:
     """``p_j − p_i`` for the lowest-numbered neighbour ``j`` of each vertex, (n, 3)."""
-    e = edges_of(faces)
+    e = edges_of(faces) if edges is None else edges
     n = len(vertices)
     src = np.concatenate([e[:, 0], e[:, 1]])
     dst = np.concatenate([e[:, 1], e[:, 0]])
@@ -121,12 +124,14 @@ def _first_neighbour_direction(vertices: np.ndarray, faces: np.ndarray) -> np.nd
     return vertices[first] - vertices
 
 
-def _mean_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
-    e = edges_of(faces)
+def _mean_edge_length(vertices: np.ndarray, faces: np.ndarray,
+                      edges: np.ndarray | None = None) -> float:
+    e = edges_of(faces) if edges is None else edges
     return float(np.linalg.norm(vertices[e[:, 1]] - vertices[e[:, 0]], axis=1).mean())
 
 
-def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int) -> np.ndarray:
+def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int,
+                        edges: np.ndarray | None = None) -> np.ndarray:
     """Vertices within ``rings`` edges of each vertex, padded with -1.
 
     Parameters
@@ -135,6 +140,8 @@ def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int) -> np.nd
     n_vertices : int
     rings : int
         Topological radius (>= 1).
+    edges : ndarray, shape (n_edges, 2), optional
+        ``edges_of(faces)``, if already at hand.
 
     Returns
     -------
@@ -143,7 +150,7 @@ def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int) -> np.nd
     """
     if rings < 1:
         raise ValueError(f"rings must be >= 1, got {rings}")
-    e = edges_of(faces)
+    e = edges_of(faces) if edges is None else edges
     ones = np.ones(len(e), dtype=np.int8)
     adj = sp.coo_matrix((ones, (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
     adj = (adj + adj.T + sp.identity(n_vertices, dtype=np.int8, format="coo")).tocsr()
@@ -209,6 +216,9 @@ def edge_curvature(vertices: np.ndarray, faces: np.ndarray) -> CurvatureEstimate
     return _from_gaussian_mean(k, h, "edge")
 
 
+#: Threads for the jet fits (one a core, at most four).
+_WORKERS = max(1, min(4, os.cpu_count() or 1))
+
 #: Tikhonov weight on the cubic and higher coefficients, relative to the mean
 #: diagonal of the normal equations.
 _RIDGE = 1e-6
@@ -244,11 +254,13 @@ def _fit_jets(
     chunk: int = 2048,
     at: np.ndarray | None = None,
     nbr: np.ndarray | None = None,
+    edges: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit height polynomials over ring neighbourhoods in each vertex's tangent frame.
 
     ``at`` picks the vertices to fit (default all, then ``n`` below is their
-    number); ``nbr`` passes neighbourhoods already computed for ``rings``.
+    number); ``nbr`` passes neighbourhoods already computed for ``rings``, ``edges``
+    the mesh's edges.
 
     Returns
     -------
@@ -264,20 +276,22 @@ def _fit_jets(
         raise ValueError(f"degree must be 2 to 5, got {degree}")
     if width is not None and not width > 0:
         raise ValueError(f"width must be > 0, got {width}")
-    scale = rings * _mean_edge_length(vertices, faces)
+    edges = edges_of(faces) if edges is None else edges
+    scale = rings * _mean_edge_length(vertices, faces, edges)
     if nbr is None:
-        nbr = ring_neighbourhoods(faces, len(vertices), rings)
+        nbr = ring_neighbourhoods(faces, len(vertices), rings, edges)
     at = np.arange(len(vertices)) if at is None else np.asarray(at)
     n = len(at)
     normals = vertex_normals(vertices, faces)
-    towards = _first_neighbour_direction(vertices, faces)
+    towards = _first_neighbour_direction(vertices, faces, edges)
     p_count = (degree + 1) * (degree + 2) // 2
     # Only the terms above degree 2 are damped: where a one-sided neighbourhood
     # on the rim cannot determine them, the fit falls back smoothly to a quadric.
     penalty = np.diag((np.arange(p_count) >= 6).astype(float))
     derivs = np.empty((n, 5))
     noise_var = np.full(n, np.nan)
-    for start in range(0, n, chunk):
+
+    def fit(start: int) -> None:
         sel = at[start:start + chunk]
         sl = slice(start, start + len(sel))
         idx = nbr[sel]
@@ -309,6 +323,16 @@ def _fit_jets(
             dof = valid.sum(axis=1) - p_count
             with np.errstate(invalid="ignore", divide="ignore"):
                 noise_var[sl] = np.where(dof > 0, (resid**2).sum(axis=1) * scale**2 / dof, np.nan)
+
+    # The chunks are independent and numpy releases the GIL in each step: one
+    # thread a core (each writes its own rows, so the result does not depend on it).
+    starts = range(0, n, chunk)
+    if len(starts) > 1 and _WORKERS > 1:
+        with ThreadPoolExecutor(min(_WORKERS, len(starts))) as pool:
+            list(pool.map(fit, starts))
+    else:
+        for start in starts:
+            fit(start)
     return derivs, noise_var, (nbr[at] >= 0).sum(axis=1)
 
 
@@ -321,7 +345,8 @@ def _graph_curvature(derivs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return k, h
 
 
-def estimate_noise(vertices: np.ndarray, faces: np.ndarray) -> float:
+def estimate_noise(vertices: np.ndarray, faces: np.ndarray,
+                   edges: np.ndarray | None = None) -> float:
     """Standard deviation of the noise normal to the surface, mm.
 
     The residuals of unweighted quartic fits over 3-ring neighbourhoods, per
@@ -330,21 +355,23 @@ def estimate_noise(vertices: np.ndarray, faces: np.ndarray) -> float:
     corrected to a mean for a χ² distribution. A clean analytic surface gives
     its fitting error (a few nm or less here).
     """
-    from scipy.stats import chi2
+    from scipy.special import gammaincinv  # χ² median; scipy.stats takes 0.5 s to import
 
-    nbr = ring_neighbourhoods(faces, len(vertices), 3)
+    edges = edges_of(faces) if edges is None else edges
+    nbr = ring_neighbourhoods(faces, len(vertices), 3, edges)
     count = (nbr >= 0).sum(axis=1)
     full = np.flatnonzero(count == count.max())
     # A median needs no more than a few thousand vertices: an even sample of them.
     at = full[np.linspace(0, len(full) - 1, min(len(full), _NOISE_SAMPLE)).astype(int)]
     _, var, nbr_count = _fit_jets(vertices, faces, rings=3, degree=4, width=None, at=at,
-                                  nbr=nbr)
+                                  nbr=nbr, edges=edges)
     full = nbr_count == nbr_count.max()
     dof = int(nbr_count.max()) - 15
     sample = var[full & np.isfinite(var)]
     if sample.size == 0:
         return 0.0
-    return float(np.sqrt(np.median(sample) * dof / chi2.median(dof)))
+    chi2_median = 2.0 * gammaincinv(dof / 2.0, 0.5)
+    return float(np.sqrt(np.median(sample) * dof / chi2_median))
 
 
 #: Vertices whose residuals make the noise estimate.
@@ -354,7 +381,8 @@ _NOISE_SAMPLE = 4000
 _RINGS_AT_REFERENCE = 5.0
 
 
-def auto_rings(vertices: np.ndarray, faces: np.ndarray, noise: float | None = None) -> int:
+def auto_rings(vertices: np.ndarray, faces: np.ndarray, noise: float | None = None,
+               edges: np.ndarray | None = None) -> int:
     """A ring count for :func:`jet_curvature` that balances noise against bias.
 
     For a quartic jet the bias of the second derivatives grows like ``ρ³`` and
@@ -364,8 +392,9 @@ def auto_rings(vertices: np.ndarray, faces: np.ndarray, noise: float | None = No
     unchanged by rigid motion and scaling; ``c`` is set so that test A at 20,081
     vertices and 90 dB gets 5 rings, its best (the README's table). Clamped to 2–12.
     """
-    hbar = _mean_edge_length(vertices, faces)
-    sigma = estimate_noise(vertices, faces) if noise is None else noise
+    edges = edges_of(faces) if edges is None else edges
+    hbar = _mean_edge_length(vertices, faces, edges)
+    sigma = estimate_noise(vertices, faces, edges) if noise is None else noise
     p = vertices[faces]
     area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum()
     # Reference: h̄ of the 20,081-vertex lattice (h = 1/16 mm; edges h, h, h√2) and
@@ -413,10 +442,11 @@ def jet_curvature(
     ``K = (w_uu w_vv − w_uv²) / (1 + w_u² + w_v²)²`` and ``H`` is the graph's mean
     curvature, so the tilt of the normal estimate costs nothing.
     """
+    edges = edges_of(faces)
     if rings is None:
-        rings = auto_rings(vertices, faces)
+        rings = auto_rings(vertices, faces, edges=edges)
     rings = int(rings)
-    derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width)
+    derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width, edges=edges)
     k, h = _graph_curvature(derivs)
     return _from_gaussian_mean(k, h, f"jet(rings={rings}, degree={degree})")
 
