@@ -110,8 +110,10 @@ def block_lanczos(
         them would otherwise stretch the spectrum the method has to resolve.
     progress : callable, optional
         ``progress(theta, vectors)`` is called at convergence checks with the
-        leading run of converged pairs (largest ``θ`` first), when it has grown by
-        at least a block and holds at least 20 pairs; it may raise to abort.
+        leading run of converged pairs (largest ``θ`` first), when it holds at
+        least 20 pairs and twice those of the previous call (and a block more);
+        each call costs a product with the basis and whatever the caller does with
+        the pairs, so they come at geometric steps. It may raise to abort.
 
     Returns
     -------
@@ -195,7 +197,7 @@ def block_lanczos(
             count = int(np.count_nonzero(ok))
             log.debug("block Lanczos: basis %d, %d/%d converged", m, count, k)
             lead = k if ok.all() else int(np.argmin(ok[::-1]))
-            if progress is not None and count < k and lead >= max(20, reported + b):
+            if progress is not None and count < k and lead >= max(20, reported + b, 2 * reported):
                 top = np.arange(k - 1, k - 1 - lead, -1)
                 progress(theta[top], basis[:, :m] @ s[:, top])
                 reported = lead
