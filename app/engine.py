@@ -7,7 +7,6 @@ the GUI. See :mod:`app.worker` for the GUI side.
 from __future__ import annotations
 
 import logging
-import os
 import queue
 import threading
 import time
@@ -31,7 +30,6 @@ log = logging.getLogger(__name__)
 # Eigenvectors cross the pipe in pieces of about this many bytes: unpickling holds
 # the GIL, and one 45,225 × 300 basis in one piece would freeze the window ~60 ms.
 CHUNK_BYTES = 2 * 2**20
-ENGINE_NICENESS = 10
 
 
 @dataclass(frozen=True)
@@ -172,12 +170,9 @@ def serve(conn) -> None:
     A ``None`` job ends the process. Between stages, a newer job waiting in the
     pipe replaces the current one.
     """
-    # Yield the cores to the window: the GUI thread needs a few tens of milliseconds
-    # at a time and would otherwise wait behind the eigensolver's BLAS threads.
-    try:
-        os.nice(ENGINE_NICENESS)
-    except (AttributeError, OSError):  # not on every platform
-        pass
+    # It runs at normal priority: since the window renders on a thread of its own it
+    # needs little CPU, and at nice 10 (session 2) a geometry change at 20,081
+    # vertices took 14.3 s instead of 10.8 s on this shared machine, stalls no shorter.
     pending: Job | None = None
     while True:
         job = pending if pending is not None else conn.recv()
