@@ -37,6 +37,20 @@ def window(qtbot):
     w.close()
 
 
+def lone_view(qtbot, backend, grid):
+    """A view on its own, shown; and a paraboloid on the lattice mesh of ``grid``."""
+    from app.views import SurfaceView
+    from lbcore.mesh import disk_mesh
+
+    view = SurfaceView(backend, "z (mm)", backend=backend)
+    qtbot.addWidget(view)
+    view.resize(400, 300)
+    view.show()
+    qtbot.waitExposed(view)
+    xy, faces = disk_mesh(grid)
+    return view, xy, np.column_stack([xy, -0.05 * (xy**2).sum(axis=1)]), faces
+
+
 def bump_screen_box(view, x, y, z, half=25):
     """Pixel box around a world point in a view's screenshot."""
     ren = view.plotter.renderer
@@ -399,20 +413,12 @@ def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
 
 
 def test_native_views_still_work(qtbot, monkeypatch):
-    from app.views import SurfaceView, view_backend
+    from app.views import view_backend
 
     assert view_backend("image") == "image"
     with pytest.raises(ValueError, match="unknown view backend"):
         view_backend("opengl")
-    view = SurfaceView("native", "z (mm)", backend="native")
-    qtbot.addWidget(view)
-    view.resize(400, 300)
-    view.show()
-    qtbot.waitExposed(view)
-    from lbcore.mesh import disk_mesh
-
-    v, f = disk_mesh(10)
-    v = np.column_stack([v, -0.05 * (v**2).sum(axis=1)])
+    view, _, v, f = lone_view(qtbot, "native", 10)
     view.show_surface(v, f, v[:, 2], (float(v[:, 2].min()), float(v[:, 2].max())))
     view.plotter.reset_camera()
     picture_ok(view.image())
@@ -505,16 +511,9 @@ def test_spectrum_axes_are_redrawn_only_when_the_data_leave_them(qtbot):
 def test_quick_renders_draw_the_lattice_subset_then_the_full_mesh(qtbot):
     from PySide6.QtCore import QPointF
 
-    from app.views import SurfaceView
-    from lbcore.mesh import disk_mesh, lattice_subset
+    from lbcore.mesh import lattice_subset
 
-    view = SurfaceView("quick", "z (mm)", backend="image")
-    qtbot.addWidget(view)
-    view.resize(400, 300)
-    view.show()
-    qtbot.waitExposed(view)
-    xy, faces = disk_mesh(30)
-    v = np.column_stack([xy, -0.05 * (xy**2).sum(axis=1)])
+    view, xy, v, faces = lone_view(qtbot, "image", 30)
     ids, coarse_faces = lattice_subset(30, 3)
     view.show_surface(v, faces, v[:, 2], (float(v[:, 2].min()), 0.0), (ids, coarse_faces))
     view.run(view.plotter.reset_camera)
