@@ -27,8 +27,11 @@ paper is written with ``p_i − p_j``; we use ``p_j − p_i`` to get that sign.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
+import threading
+from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -110,6 +113,45 @@ def _tangent_frames(normals: np.ndarray, towards: np.ndarray) -> tuple[np.ndarra
     e1 = _unit(t)
     e2 = np.cross(normals, e1)
     return e1, e2
+
+
+# Topology only changes with the mesh, while a viewer session changes the geometry
+# many times on one mesh: edges and ring neighbourhoods (0.2 s at 20,081 vertices)
+# are kept for the last few face arrays, keyed by their content.
+_TOPOLOGY: OrderedDict[tuple, np.ndarray] = OrderedDict()
+_TOPOLOGY_SIZE = 6
+_TOPOLOGY_LOCK = threading.Lock()
+
+
+def _topology(faces: np.ndarray, what: str, make: Callable[[], np.ndarray],
+              *extra: int) -> np.ndarray:
+    """``make()`` for these faces, computed once (a read-only array)."""
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    key = (hashlib.blake2b(f.tobytes(), digest_size=16).digest(), f.shape, what, *extra)
+    with _TOPOLOGY_LOCK:
+        hit = _TOPOLOGY.get(key)
+        if hit is not None:
+            _TOPOLOGY.move_to_end(key)
+            return hit
+    value = make()
+    value.setflags(write=False)
+    with _TOPOLOGY_LOCK:
+        _TOPOLOGY[key] = value
+        while len(_TOPOLOGY) > _TOPOLOGY_SIZE:
+            _TOPOLOGY.popitem(last=False)
+    return value
+
+
+def _edges(faces: np.ndarray) -> np.ndarray:
+    """:func:`~lbcore.mesh.edges_of`, remembered for the last few meshes."""
+    return _topology(faces, "edges", lambda: edges_of(faces))
+
+
+def _neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int) -> np.ndarray:
+    """:func:`ring_neighbourhoods`, remembered for the last few meshes."""
+    return _topology(faces, "rings",
+                     lambda: ring_neighbourhoods(faces, n_vertices, rings, _edges(faces)),
+                     n_vertices, rings)
 
 
 def _first_neighbour_direction(vertices: np.ndarray, faces: np.ndarray,
@@ -276,10 +318,10 @@ def _fit_jets(
         raise ValueError(f"degree must be 2 to 5, got {degree}")
     if width is not None and not width > 0:
         raise ValueError(f"width must be > 0, got {width}")
-    edges = edges_of(faces) if edges is None else edges
+    edges = _edges(faces) if edges is None else edges
     scale = rings * _mean_edge_length(vertices, faces, edges)
     if nbr is None:
-        nbr = ring_neighbourhoods(faces, len(vertices), rings, edges)
+        nbr = _neighbourhoods(faces, len(vertices), rings)
     at = np.arange(len(vertices)) if at is None else np.asarray(at)
     n = len(at)
     normals = vertex_normals(vertices, faces)
@@ -357,8 +399,8 @@ def estimate_noise(vertices: np.ndarray, faces: np.ndarray,
     """
     from scipy.special import gammaincinv  # χ² median; scipy.stats takes 0.5 s to import
 
-    edges = edges_of(faces) if edges is None else edges
-    nbr = ring_neighbourhoods(faces, len(vertices), 3, edges)
+    edges = _edges(faces) if edges is None else edges
+    nbr = _neighbourhoods(faces, len(vertices), 3)
     count = (nbr >= 0).sum(axis=1)
     full = np.flatnonzero(count == count.max())
     # A median needs no more than a few thousand vertices: an even sample of them.
@@ -392,7 +434,7 @@ def auto_rings(vertices: np.ndarray, faces: np.ndarray, noise: float | None = No
     unchanged by rigid motion and scaling; ``c`` is set so that test A at 20,081
     vertices and 90 dB gets 5 rings, its best (the README's table). Clamped to 2–12.
     """
-    edges = edges_of(faces) if edges is None else edges
+    edges = _edges(faces) if edges is None else edges
     hbar = _mean_edge_length(vertices, faces, edges)
     sigma = estimate_noise(vertices, faces, edges) if noise is None else noise
     p = vertices[faces]
@@ -442,7 +484,7 @@ def jet_curvature(
     ``K = (w_uu w_vv − w_uv²) / (1 + w_u² + w_v²)²`` and ``H`` is the graph's mean
     curvature, so the tilt of the normal estimate costs nothing.
     """
-    edges = edges_of(faces)
+    edges = _edges(faces)
     if rings is None:
         rings = auto_rings(vertices, faces, edges=edges)
     rings = int(rings)

@@ -99,3 +99,20 @@ def test_jet_options_and_errors():
         estimate_curvature(s.vertices, s.faces, "best")
     with pytest.raises(ValueError, match="bad option"):
         estimate_curvature(s.vertices, s.faces, "edge", rings=3)
+
+
+def test_topology_is_remembered_by_content_never_stale():
+    import lbcore.curvature as C
+
+    _, faces = disk_mesh(12)
+    n = int(faces.max()) + 1
+    first = C._neighbourhoods(faces, n, 2)
+    np.testing.assert_array_equal(first, C.ring_neighbourhoods(faces, n, 2))
+    assert not first.flags.writeable  # shared: nobody may change it
+    assert C._neighbourhoods(faces.copy(), n, 2) is first  # same content, same array
+    other = faces[:, [0, 2, 1]].copy()  # the same triangles, other orientation
+    other[0] = [0, 1, 2] if not np.array_equal(faces[0], [0, 1, 2]) else [0, 2, 3]
+    again = C._neighbourhoods(other, n, 2)
+    assert again is not first
+    np.testing.assert_array_equal(again, C.ring_neighbourhoods(other, n, 2))
+    assert C._neighbourhoods(faces, n, 3).shape[1] > first.shape[1]  # rings are in the key
