@@ -194,7 +194,8 @@ class SurfaceView(QWidget):
         point = args[0] if args else None
         if point is None:
             return
-        idx = int(self.mesh.find_closest_point(np.asarray(point, float)))
+        where = np.asarray(point, float)
+        idx = self.run(lambda: int(self.mesh.find_closest_point(where)))  # the scene's thread
         self.picked.emit(idx)
 
     # -- what is shown --------------------------------------------------------------------
