@@ -287,6 +287,46 @@ def _monomials(u: np.ndarray, v: np.ndarray, degree: int) -> np.ndarray:
     return out
 
 
+def _normal_equations(u: np.ndarray, v: np.ndarray, w: np.ndarray, weight: np.ndarray,
+                      degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Normal equations of weighted height fits, from moments.
+
+    ``u, v, w, weight`` have shape (b, m): b neighbourhoods of m points. Entry
+    ``(p, q)`` of the Gram matrix of the monomials (ordered as in
+    :func:`_monomials`) is the weighted moment ``Σ weight u^(a_p+a_q) v^(c_p+c_q)``,
+    so all of them come from the (2·degree + 1)² moments — one small product per
+    neighbourhood instead of one with (p × p) entries (45 distinct moments for a
+    quartic, against 225 entries).
+
+    Returns
+    -------
+    gram : ndarray, shape (b, p, p)
+    rhs : ndarray, shape (b, p, 1)
+    """
+    b, m = u.shape
+    q = 2 * degree + 1
+    wu = np.empty((b, q, m))  # weight · u^a
+    vp = np.empty((b, q, m))  # v^c
+    wu[:, 0] = weight
+    vp[:, 0] = 1.0
+    for a in range(1, q):
+        np.multiply(wu[:, a - 1], u, out=wu[:, a])
+        np.multiply(vp[:, a - 1], v, out=vp[:, a])
+    moments = wu @ vp.transpose(0, 2, 1)  # (b, q, q): Σ weight u^a v^c
+    height = (wu[:, :degree + 1] * w[:, None, :]) @ vp[:, :degree + 1].transpose(0, 2, 1)
+    a, c = _EXPONENTS[degree]
+    gram = moments[:, a[:, None] + a[None, :], c[:, None] + c[None, :]]
+    return gram, height[:, a, c][:, :, None]
+
+
+#: The exponents ``(a, c)`` of ``u^a v^c`` in :func:`_monomials`' order, by degree.
+_EXPONENTS = {
+    d: (np.array([a for t in range(d + 1) for a in range(t, -1, -1)]),
+        np.array([t - a for t in range(d + 1) for a in range(t, -1, -1)]))
+    for d in range(2, 6)
+}
+
+
 def _fit_jets(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -349,10 +389,13 @@ def _fit_jets(
         u = np.einsum("nmk,nk->nm", d, e1) / scale
         v = np.einsum("nmk,nk->nm", d, e2) / scale
         w = np.einsum("nmk,nk->nm", d, nrm) / scale
-        basis = _monomials(u, v, degree).transpose(1, 0, 2)  # (b, p, m)
-        wbasis = basis * weight[:, None, :]
-        gram = wbasis @ basis.transpose(0, 2, 1)
-        rhs = wbasis @ w[:, :, None]
+        if width is None:  # the residuals need the monomials themselves
+            basis = _monomials(u, v, degree).transpose(1, 0, 2)  # (b, p, m)
+            wbasis = basis * weight[:, None, :]
+            gram = wbasis @ basis.transpose(0, 2, 1)
+            rhs = wbasis @ w[:, :, None]
+        else:
+            gram, rhs = _normal_equations(u, v, w, weight, degree)
         ridge = _RIDGE * np.trace(gram, axis1=1, axis2=2)[:, None, None] / p_count
         coef = np.linalg.solve(gram + ridge * penalty, rhs)[..., 0]
         derivs[sl, 0] = coef[:, 1]

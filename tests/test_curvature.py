@@ -116,3 +116,20 @@ def test_topology_is_remembered_by_content_never_stale():
     assert again is not first
     np.testing.assert_array_equal(again, C.ring_neighbourhoods(other, n, 2))
     assert C._neighbourhoods(faces, n, 3).shape[1] > first.shape[1]  # rings are in the key
+
+
+@pytest.mark.parametrize("degree", [2, 3, 4, 5])
+def test_normal_equations_from_moments_match_the_monomials(degree):
+    import lbcore.curvature as C
+
+    rng = np.random.default_rng(degree)
+    u, v, w = rng.uniform(-1.2, 1.2, (3, 50, 40))
+    weight = rng.uniform(0, 1, (50, 40))
+    basis = C._monomials(u, v, degree).transpose(1, 0, 2)
+    a, c = C._EXPONENTS[degree]
+    np.testing.assert_allclose(basis, u[:, None] ** a[:, None] * v[:, None] ** c[:, None],
+                               rtol=1e-13)
+    gram, rhs = C._normal_equations(u, v, w, weight, degree)
+    wbasis = basis * weight[:, None, :]
+    np.testing.assert_allclose(gram, wbasis @ basis.transpose(0, 2, 1), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(rhs, wbasis @ w[:, :, None], rtol=1e-12, atol=1e-12)
