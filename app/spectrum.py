@@ -115,7 +115,11 @@ class SpectrumPlot(QWidget):
         if self.log:
             good = y[np.isfinite(y) & (y > 0)]
             lo, hi = (float(good.min()), float(good.max())) if good.size else (1e-3, 1.0)
-            return xlim, (10.0 ** np.floor(np.log10(lo)), 10.0 ** np.ceil(np.log10(hi) + 1e-9))
+            # Two decades of room below the smallest |f̂|: the smallest of a few hundred
+            # coefficients moves by decades from one surface to the next, and each move
+            # out of the axes costs a full redraw (25-65 ms on the GUI thread).
+            return xlim, (10.0 ** (np.floor(np.log10(lo)) - 2),
+                          10.0 ** np.ceil(np.log10(hi) + 1e-9))
         hi = max(float(y.max()) if y.size else 1.0, y_max or 0.0)
         lo = float(y.min()) if y.size else 0.0
         # 0 unless clearly negative: the null eigenvalue's round-off (±1e-15) must not
