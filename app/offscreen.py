@@ -16,9 +16,9 @@ VTK work to one shared :class:`RenderThread`: the GUI thread posts *jobs*
 mouse, a pick) and asks for renders; the render thread runs a canvas's jobs in
 order, renders it once, reads the pixels back and sends the picture to the GUI
 thread with a queued signal. All VTK objects of the canvases are touched by that
-thread only (OpenGL contexts belong to one thread at a time), except where the
-GUI thread holds :attr:`RenderThread.lock` or calls :meth:`OffscreenCanvas.call`,
-which runs a function there and waits for it (screenshots, picks, camera resets).
+thread only (OpenGL contexts belong to one thread at a time); the GUI thread
+reaches them through :meth:`OffscreenCanvas.call`, which runs a function there
+and waits for it (screenshots, picks, camera resets).
 
 Mouse and keys are forwarded to a ``vtkGenericRenderWindowInteractor`` with the
 trackball-camera style that pyvista uses: left drag rotates, shift-left or
@@ -48,6 +48,9 @@ __all__ = ["OffscreenCanvas", "RenderThread", "render_thread"]
 
 log = logging.getLogger(__name__)
 
+#: After the last quick render, the full picture follows this much later.
+STILL_DELAY_MS = 250
+
 _VTK_BUTTONS = {Qt.MouseButton.LeftButton: "Left", Qt.MouseButton.MiddleButton: "Middle",
                 Qt.MouseButton.RightButton: "Right"}
 
@@ -58,19 +61,11 @@ class RenderThread:
     Canvases with work wait in the order they asked; each is served in one go
     (its jobs, then at most one render), so requests that pile up while a render
     runs collapse into one. Daemonic: it idles on a condition variable.
-
-    Attributes
-    ----------
-    lock : threading.RLock
-        Held while the thread uses VTK; the GUI thread takes it for the rare
-        direct access (reading a camera, say) and never on a hot path.
     """
 
     def __init__(self) -> None:
-        self.lock = threading.RLock()
         self._cond = threading.Condition()
         self._waiting: dict[OffscreenCanvas, None] = {}  # an ordered set
-        self._busy = False
         self._thread = threading.Thread(target=self._run, name="vtk-render", daemon=True)
         self._thread.start()
 
@@ -85,32 +80,16 @@ class RenderThread:
             self._waiting.setdefault(canvas, None)
             self._cond.notify()
 
-    def idle(self) -> bool:
-        """Whether nothing is waiting or being served."""
-        with self._cond:
-            return not self._waiting and not self._busy
-
-    def wait_idle(self, timeout: float = 30.0) -> bool:
-        """Block until :meth:`idle` (``False`` on timeout)."""
-        with self._cond:
-            return self._cond.wait_for(lambda: not self._waiting and not self._busy, timeout)
-
     def _run(self) -> None:
         while True:
             with self._cond:
                 self._cond.wait_for(lambda: bool(self._waiting))
                 canvas = next(iter(self._waiting))
                 del self._waiting[canvas]
-                self._busy = True
             try:
-                with self.lock:
-                    canvas._serve()
+                canvas._serve()
             except Exception:  # noqa: BLE001 - the thread must outlive any one canvas
                 log.exception("render thread: serving a view failed")
-            finally:
-                with self._cond:
-                    self._busy = False
-                    self._cond.notify_all()
 
 
 _THREAD: RenderThread | None = None
@@ -177,10 +156,9 @@ class OffscreenCanvas(QWidget):
         #: ``map_point(actor, point_id)``: the vertex a pick on ``actor`` means (or
         #: ``None``); render thread.
         self.map_point: Callable[[object, int], int | None] | None = None
-        self.still_delay_ms = 250
         self._still = QTimer(self)
         self._still.setSingleShot(True)
-        self._still.setInterval(self.still_delay_ms)
+        self._still.setInterval(STILL_DELAY_MS)
         self._still.timeout.connect(self.request_render)
         self.plotter = pv.Plotter(off_screen=True, window_size=(400, 300))
         self._iren = vtkGenericRenderWindowInteractor()
@@ -234,7 +212,7 @@ class OffscreenCanvas(QWidget):
 
         ``quick``: a render while the user interacts — :attr:`before_render` is
         told so (a view may draw less) — followed by a full one once quick ones
-        have paused for :attr:`still_delay_ms`.
+        have paused for :data:`STILL_DELAY_MS`.
         """
         if self._closed:
             return
