@@ -27,7 +27,7 @@ from superqt.utils import signals_blocked
 
 from lbcore.mesh import DENSITIES
 
-from .state import VIEWER_PRESETS, ViewerState
+from .state import FIELD_NAMES, VIEWER_PRESETS, ViewerState
 
 __all__ = ["ControlPanel", "PARAM_SLIDERS"]
 
@@ -43,10 +43,6 @@ PARAM_SLIDERS: dict[str, tuple[str, str, float, float, float]] = {
     "x0": ("x0", "mm", -4.0, 4.0, 0.01),
     "y0": ("y0", "mm", -4.0, 4.0, 0.01),
 }
-
-FIELD_NAMES = {"gaussian": "Gaussian curvature", "mean": "mean curvature",
-               "thickness": "thickness"}
-
 
 def _double_slider(lo: float, hi: float, step: float) -> QLabeledDoubleSlider:
     s = QLabeledDoubleSlider(Qt.Orientation.Horizontal)

@@ -21,7 +21,7 @@ from lbcore.eigensolver import solve_eigenbasis
 from lbcore.operators import assemble
 from lbcore.spectral import project, reconstruct
 
-from .state import ViewerState
+from .state import FIELD_NAMES, ViewerState
 
 __all__ = ["Job", "Projections", "pipeline", "serve", "send_item", "receive_items"]
 
@@ -82,10 +82,6 @@ def _stages(job: Job) -> Iterator[tuple[str, int, object]]:
     yield ("done", g, time.perf_counter() - t0)
 
 
-#: The fields whose spectra the window shows (and pins), by short name.
-SPECTRUM_FIELDS = ("gaussian", "mean", "thickness")
-
-
 @dataclass(frozen=True)
 class Projections:
     """What the window needs of an eigenbasis besides the eigenpairs, computed here.
@@ -98,7 +94,7 @@ class Projections:
     coords : ndarray, shape (K, 3)
         ``Φᵀ B V``: the vertex coordinates' coefficients, mm².
     coefficients : dict of str to ndarray, shape (K,)
-        ``Φᵀ B f`` of each field in :data:`SPECTRUM_FIELDS`.
+        ``Φᵀ B f`` of each field of :data:`app.state.FIELD_NAMES`.
     k : int
         The mode count of ``reconstruction``.
     reconstruction : ndarray, shape (n_vertices, 3)
@@ -116,7 +112,7 @@ def projections(surface, curvature, mass: np.ndarray, vectors: np.ndarray,
     """The :class:`Projections` of ``vectors`` (shape (n, K)) for the window's ``k``."""
     coords = project(vectors, mass, surface.vertices)
     coefficients = {name: project(vectors, mass, field_values(surface, curvature, name))
-                    for name in SPECTRUM_FIELDS}
+                    for name in FIELD_NAMES}
     k = max(1, min(int(k), vectors.shape[1]))
     return Projections(coords, coefficients, k, reconstruct(vectors, coords, k))
 

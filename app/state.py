@@ -14,11 +14,16 @@ from pathlib import Path
 from lbcore import PARAM_NAMES, PRESETS, CorneaParams, Settings
 from lbcore.curvature import ESTIMATORS
 
-__all__ = ["ViewerState", "VIEWER_PRESETS", "SESSION_FORMAT", "save_session", "load_session"]
+__all__ = ["ViewerState", "VIEWER_PRESETS", "FIELD_NAMES", "SESSION_FORMAT", "save_session",
+           "load_session"]
 
 SESSION_FORMAT = "lbviewer-session/1"
 
 #: Presets of the window: the paper's test A, Fig. 5's stages, Fig. 6's B and C.
+#: The fields of the spectrum (and of view (c)), by short name, with their names on screen.
+FIELD_NAMES = {"gaussian": "Gaussian curvature", "mean": "mean curvature",
+               "thickness": "thickness"}
+
 VIEWER_PRESETS: dict[str, dict[str, object]] = {
     "A": {"params": PRESETS["A"]},
     "Fig. 5 A": {"params": PRESETS["fig5-A"]},

@@ -177,16 +177,13 @@ class SurfaceView(QWidget):
         self._hover = pos
         if not self._hover_waiting:
             self._hover_waiting = True
-            self.canvas.vertex_at_later(pos, self._hovered, self._hover_position)
+            # map_point (``_mesh_vertex``) has checked the index against the mesh.
+            self.canvas.vertex_at_later(pos, self.picked.emit, self._hover_position)
 
     def _hover_position(self):
         """The latest hover position, for the pick about to run (render thread)."""
         self._hover_waiting = False
         return self._hover
-
-    def _hovered(self, idx: int) -> None:  # render thread: the signal is queued
-        if self.mesh is not None and idx < self.mesh.n_points:
-            self.picked.emit(idx)
 
     def _on_pick(self, *args) -> None:
         if self.mesh is None:

@@ -40,9 +40,9 @@ from lbcore.analysis import field_values
 from lbcore.mesh import lattice_subset
 from lbcore.spectral import dna_distance, reconstruct, shape_dna
 
-from .controls import FIELD_NAMES, ControlPanel
+from .controls import ControlPanel
 from .spectrum import SpectrumPanel
-from .state import VIEWER_PRESETS, ViewerState, load_session, save_session
+from .state import FIELD_NAMES, VIEWER_PRESETS, ViewerState, load_session, save_session
 from .turns import TurnQueue
 from .views import SurfaceView, robust_range
 from .worker import Runner
@@ -154,6 +154,7 @@ class MainWindow(QMainWindow):
         self.eigensolves = 0
         self._gc_frozen = False
         self._coarse: tuple[np.ndarray, np.ndarray] | None = None
+        self._coarse_key: tuple[int, int] | None = None  # (grid, vertices) of _coarse
 
         self.controls = ControlPanel()
         self.controls.set_state(self.base)
@@ -418,9 +419,12 @@ class MainWindow(QMainWindow):
         step = 2
         while n / step**2 > QUICK_VERTICES:
             step += 1
-        if len(lattice_subset(grid, 1)[0]) != n:  # not the lattice mesh of that grid
-            return None
-        return lattice_subset(grid, step)
+        if self._coarse_key == (grid, n):  # every geometry change of one mesh: reuse it
+            return self._coarse
+        ids, _ = lattice_subset(grid, 1)
+        subset = lattice_subset(grid, step) if len(ids) == n else None  # else not that lattice
+        self._coarse_key = (grid, n)
+        return subset
 
     def _show_reconstruction(self, now: bool = False) -> None:
         """Update view (d) for the current k; ``now`` renders it in this turn."""
