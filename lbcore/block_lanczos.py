@@ -1,32 +1,69 @@
 """Block shift-invert Lanczos with full re-orthogonalisation, in BLAS-3.
 
-For the largest eigenvalues ``θ`` of a symmetric positive definite operator ``T``
-(here ``T = (A − σI)⁻¹``, so ``θ = 1 / (λ − σ)`` and the largest ``θ`` are the
-smallest ``λ``). Unlike ARPACK, which orthogonalises one vector at a time
-(BLAS-2) and restarts, this builds one Krylov basis block by block: every block
-of ``b`` vectors comes from ``b`` linear solves at once, is orthogonalised
-against the whole basis twice with matrix products (classical Gram–Schmidt
-twice, as large DGEMMs), and the Rayleigh–Ritz step works on the small
-projected matrix. The basis grows until the ``k`` wanted Ritz pairs have
-converged.
+For eigenvalues ``θ`` of a symmetric operator ``T`` (here ``T = (A − σI)⁻¹``, so
+``θ = 1 / (λ − σ)`` and the largest ``|θ|`` are the ``λ`` nearest ``σ``). Unlike
+ARPACK, which orthogonalises one vector at a time (BLAS-2) and restarts, this
+builds one Krylov basis block by block: every block of ``b`` vectors comes from
+``b`` linear solves at once, is orthogonalised against the whole basis with
+matrix products (classical Gram–Schmidt, repeated where it lost much), and the
+Rayleigh–Ritz step works on the small projected matrix. The basis grows until the
+wanted Ritz pairs have converged.
+
+Two ways to say which pairs are wanted:
+
+* :func:`block_lanczos` — the ``k`` largest ``θ`` of a positive definite ``T``
+  (one shift below the spectrum);
+* :func:`interval_lanczos` — every ``θ`` whose ``λ`` lies in an interval, given
+  how many there are (a slice of the spectrum; the count comes from an inertia,
+  see :mod:`lbcore.slicing`). By Cauchy interlacing no more Ritz values than
+  eigenvalues can ever lie beyond a bound, so once ``count`` converged Ritz
+  values lie in the interval they are all of its eigenvalues.
 
 Missed eigenvalues: a block Krylov method finds every eigenvalue of the wanted
 end of the spectrum whose multiplicity is below the block size, from a random
-start block; the block size (≥ 16) is far above the multiplicities a surface
-mesh has (1 or 2 for a disk).
+start block; the block size (≥ 8) is far above the multiplicities a surface mesh
+has (1 or 2 for a disk). The interval version needs no such argument: the count
+proves it.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["block_lanczos"]
+__all__ = ["block_lanczos", "interval_lanczos", "Products", "NUMPY_PRODUCTS"]
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Products:
+    """The three large products of the method, on Fortran-ordered float64 arrays.
+
+    Attributes
+    ----------
+    at_b : callable
+        ``at_b(a, w)`` returns ``aᵀ w``; ``a`` (n, p), ``w`` (n, q).
+    sub_a_h : callable
+        ``sub_a_h(w, a, h)`` does ``w -= a @ h`` in place.
+    a_s : callable
+        ``a_s(a, s)`` returns ``a @ s`` (the Ritz vectors).
+    """
+
+    at_b: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    sub_a_h: Callable[[np.ndarray, np.ndarray, np.ndarray], None]
+    a_s: Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _np_sub(w: np.ndarray, a: np.ndarray, h: np.ndarray) -> None:
+    w -= a @ h
+
+
+NUMPY_PRODUCTS = Products(lambda a, w: a.T @ w, _np_sub, lambda a, s: a @ s)
 
 
 def _cholesky_qr(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -73,6 +110,100 @@ def _orthonormal_block(w: np.ndarray, basis: np.ndarray, rng: np.random.Generato
     return q, r
 
 
+class _Krylov:
+    """A growing orthonormal block Krylov basis and its projected matrix.
+
+    Columns ``[0, p0)`` hold known eigenvectors (deflated exactly: the Krylov
+    part is kept orthogonal to them and the Rayleigh–Ritz step leaves them out).
+    """
+
+    def __init__(self, apply: Callable[[np.ndarray], np.ndarray], n: int, block: int,
+                 capacity: int, seed: int, known: tuple[np.ndarray, np.ndarray] | None,
+                 products: Products) -> None:
+        self.apply, self.n, self.b, self.products = apply, n, int(block), products
+        self.rng = np.random.default_rng(seed)
+        self.known_theta = np.zeros(0) if known is None else np.asarray(known[0], float)
+        self.p0 = len(self.known_theta)
+        size = capacity + 2 * self.b + self.p0
+        self.basis = np.empty((n, size), order="F")
+        self.proj = np.zeros((size, size))
+        if known is not None:
+            self.basis[:, :self.p0] = known[1]
+        start = np.asfortranarray(self.rng.standard_normal((n, self.b)))
+        for _ in range(2):
+            self._project_out(start, self.basis[:, :self.p0])
+        q, _ = _orthonormal_block(start, self.basis[:, :self.p0], self.rng)
+        self.basis[:, self.p0:self.p0 + self.b] = q
+        self.cur = self.p0 + self.b  # columns in the basis
+        self.done = self.p0  # columns T has been applied to
+
+    @property
+    def size(self) -> int:
+        """Krylov vectors ``T`` has been applied to (= linear solves)."""
+        return self.done - self.p0
+
+    def _project_out(self, w: np.ndarray, a: np.ndarray) -> np.ndarray:
+        h = self.products.at_b(a, w)
+        self.products.sub_a_h(w, a, h)
+        return h
+
+    def extend(self) -> None:
+        """Apply ``T`` to the newest block and orthonormalise the result."""
+        b = self.b
+        w = np.asfortranarray(self.apply(self.basis[:, self.done:self.done + b]))
+        applied, self.done = self.done, self.done + b
+        lo = max(self.p0, applied - b)
+        h_local = self._project_out(w, self.basis[:, lo:self.cur])  # the Lanczos recurrence
+        active = self.basis[:, :self.cur]
+        norm_before = np.linalg.norm(w, axis=0)
+        h = self._project_out(w, active)
+        h[lo:self.cur] += h_local
+        # "Twice is enough" (Kahan–Parlett): once more only where this pass removed much.
+        if np.any(np.linalg.norm(w, axis=0) < 0.5 * norm_before):
+            h += self._project_out(w, active)
+        self.proj[:self.cur, applied:self.done] = h
+        q, r = _orthonormal_block(w, active, self.rng)
+        self.basis[:, self.cur:self.cur + b] = q
+        self.proj[self.cur:self.cur + b, applied:self.done] = r
+        self.cur += b
+
+    def ritz(self, subset: tuple[int, int] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ritz values, coefficient vectors and residual norms of the Krylov part.
+
+        Parameters
+        ----------
+        subset : (lo, hi), optional
+            Ascending indices of the Ritz values wanted (all by default).
+
+        Returns
+        -------
+        theta : ndarray, shape (r,)
+            Ascending.
+        coeffs : ndarray, shape (size, r)
+            Coefficients over the Krylov columns ``[p0, done)``.
+        residuals : ndarray, shape (r,)
+            ``‖T y − θ y‖`` of each Ritz pair.
+        """
+        p0, m, b = self.p0, self.done, self.b
+        t = self.proj[p0:m, p0:m]
+        theta, s = sla.eigh(0.5 * (t + t.T), subset_by_index=subset, check_finite=False,
+                            driver="evr" if subset is not None else "evd")
+        # ‖T y − θ y‖ = ‖R s_last‖ for the latest coupling block R (rows after ``m``).
+        coupling = self.proj[m:m + b, m - b:m]
+        return theta, s, np.linalg.norm(coupling @ s[-b:, :], axis=0)
+
+    def vectors(self, coeffs: np.ndarray) -> np.ndarray:
+        """Ritz vectors ``Q s`` of the Krylov part, shape (n, r)."""
+        return self.products.a_s(self.basis[:, self.p0:self.done], coeffs)
+
+    def converged(self, theta: np.ndarray, res: np.ndarray, tol: float, scale: float
+                  ) -> np.ndarray:
+        """``res ≤ tol |θ|``, or round-off in the operator's norm ``scale``."""
+        floor = 64 * np.finfo(float).eps * scale
+        return res <= np.maximum(tol * np.abs(theta), floor)
+
+
 def block_lanczos(
     apply: Callable[[np.ndarray], np.ndarray],
     n: int,
@@ -83,6 +214,7 @@ def block_lanczos(
     seed: int = 0,
     known: tuple[np.ndarray, np.ndarray] | None = None,
     progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
+    products: Products = NUMPY_PRODUCTS,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """The ``k`` largest eigenpairs of a symmetric positive definite operator.
 
@@ -114,6 +246,8 @@ def block_lanczos(
         least 20 pairs and twice those of the previous call (and a block more);
         each call costs a product with the basis and whatever the caller does with
         the pairs, so they come at geometric steps. It may raise to abort.
+    products : Products
+        The large matrix products (numpy's by default).
 
     Returns
     -------
@@ -138,81 +272,136 @@ def block_lanczos(
     Rayleigh–Ritz step on the projected matrix, at basis sizes extrapolated
     from the rate at which pairs have been converging.
     """
-    rng = np.random.default_rng(seed)
     b = int(block)
     limit = int(max_basis or min(n, max(6 * k, k + 1200) + 8 * b))
     limit = max(limit, min(n, k + b))
-    p0 = 0 if known is None else known[1].shape[1]
-    basis = np.empty((n, limit + b + p0), order="F")
-    proj = np.zeros((limit + b + p0, limit + b + p0))
-    if known is not None:
-        basis[:, :p0] = known[1]
-        proj[:p0, :p0] = np.diag(known[0])
-    start = rng.standard_normal((n, b))
-    for _ in range(2):
-        start -= basis[:, :p0] @ (basis[:, :p0].T @ start)
-    q, _ = _orthonormal_block(start, basis[:, :p0], rng)
-    basis[:, p0:p0 + b] = q
-    cur = p0 + b  # columns in the basis
-    done = p0  # columns T has been applied to (the known ones need not be)
-    limit += p0
-    next_check = max(k + 2 * b, int(1.8 * k))
+    kry = _Krylov(apply, n, b, limit, seed, known, products)
+    p0 = kry.p0
+    known_theta, known_vecs = kry.known_theta, kry.basis[:, :p0]
+    want = k - p0  # pairs the Krylov part must give
+    if want <= 0:
+        order = np.argsort(known_theta)[::-1][:k]
+        return known_theta[order], known_vecs[:, order].copy(), 0
+    next_check = max(want + 2 * b, int(1.8 * want))
     last = None  # (basis size, converged) at the previous check
     reported = 0  # pairs handed to ``progress`` so far
+
+    def merged(theta: np.ndarray, coeffs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        values = np.concatenate([known_theta, theta])
+        vecs = np.hstack([known_vecs, kry.vectors(coeffs)])
+        order = np.argsort(values)[::-1]
+        return values[order], vecs[:, order]
+
     while True:
-        w = apply(np.ascontiguousarray(basis[:, done:done + b]))
-        applied = done
-        done += b
-        lo = max(0, applied - b)
-        local = basis[:, lo:cur]
-        h_local = local.T @ w
-        w -= local @ h_local
-        active = basis[:, :cur]
-        norm_before = np.linalg.norm(w, axis=0)
-        h = active.T @ w
-        w -= active @ h
-        h[lo:cur] += h_local
-        if np.any(np.linalg.norm(w, axis=0) < 0.5 * norm_before):
-            h2 = active.T @ w
-            w -= active @ h2
-            h += h2
-        proj[:cur, applied:done] = h
-        if cur > limit or cur >= n:
-            raise RuntimeError(f"block Lanczos did not converge {k} pairs in a basis of {cur}")
-        qn, r = _orthonormal_block(w, active, rng)
-        basis[:, cur:cur + b] = qn
-        proj[cur:cur + b, applied:done] = r
-        cur += b
-        if done >= next_check or done >= min(n, limit):
-            m = done
-            t = proj[:m, :m]
-            theta, s = sla.eigh(0.5 * (t + t.T), subset_by_index=[m - k, m - 1],
-                                check_finite=False)
-            # ‖T y − θ y‖ = ‖R s_last‖ for the latest coupling block R (rows after ``m``).
-            coupling = proj[m:m + b, m - b:m]
-            res = np.linalg.norm(coupling @ s[m - b:m, :], axis=0)
-            # No residual can fall below round-off in the largest eigenvalue.
-            floor = 64 * np.finfo(float).eps * np.abs(theta).max()
-            ok = res <= np.maximum(tol * np.abs(theta), floor)
+        if kry.done - p0 > limit or kry.done >= n:
+            raise RuntimeError(f"block Lanczos did not converge {k} pairs in a basis of "
+                               f"{kry.size}")
+        kry.extend()
+        m = kry.size
+        if m >= next_check or m >= min(n - p0, limit):
+            theta, s, res = kry.ritz((m - want, m - 1))
+            scale = max(np.abs(theta).max(), np.abs(known_theta).max(initial=0.0))
+            ok = kry.converged(theta, res, tol, scale)
             count = int(np.count_nonzero(ok))
-            log.debug("block Lanczos: basis %d, %d/%d converged", m, count, k)
-            lead = k if ok.all() else int(np.argmin(ok[::-1]))
-            if progress is not None and count < k and lead >= max(20, reported + b, 2 * reported):
-                top = np.arange(k - 1, k - 1 - lead, -1)
-                progress(theta[top], basis[:, :m] @ s[:, top])
-                reported = lead
-            if count == k:
-                order = np.argsort(theta)[::-1]
-                return theta[order], basis[:, :m] @ s[:, order], done
-            if done >= min(n, limit):
-                raise RuntimeError(
-                    f"block Lanczos converged {count} of {k} pairs in a basis of {m}"
-                )
+            log.debug("block Lanczos: basis %d, %d/%d converged", m, count, want)
+            if count == want:
+                values, vecs = merged(theta, s)
+                return values, vecs, m
+            # The leading run of converged pairs, largest θ first, known ones included.
+            lead = int(np.argmin(ok[::-1]))
+            if progress is not None and lead and p0 + lead >= max(20, reported + b, 2 * reported):
+                top = np.arange(want - 1, want - 1 - lead, -1)
+                values, vecs = merged(theta[top], s[:, top])
+                keep = values >= theta[top].min()  # known pairs beyond the run wait
+                progress(values[keep], vecs[:, keep])
+                reported = p0 + lead
+            if m >= min(n - p0, limit):
+                raise RuntimeError(f"block Lanczos converged {count} of {want} pairs in a "
+                                   f"basis of {m}")
             # Extrapolate where the last pair converges (pairs converge at a steady rate).
             if last is not None and count > last[1]:
                 rate = (count - last[1]) / (m - last[0])
-                ahead = min(int(0.8 * (k - count) / rate), max(2 * b, m // 4))
+                ahead = min(int(0.8 * (want - count) / rate), max(2 * b, m // 4))
             else:
-                ahead = max(2 * b, k // 3)
+                ahead = max(2 * b, want // 3)
             last = (m, count)
             next_check = m + max(2 * b, b * (-(-ahead // b)))
+
+
+def interval_lanczos(
+    apply: Callable[[np.ndarray], np.ndarray],
+    n: int,
+    inside: Callable[[np.ndarray], np.ndarray],
+    count: int,
+    block: int = 8,
+    tol: float = 1e-11,
+    max_basis: int | None = None,
+    seed: int = 0,
+    known: tuple[np.ndarray, np.ndarray] | None = None,
+    products: Products = NUMPY_PRODUCTS,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Every eigenpair of a symmetric operator whose ``θ`` passes ``inside``.
+
+    Parameters
+    ----------
+    apply : callable
+        ``apply(X)`` returns ``T @ X`` for a block ``X`` of shape (n, b).
+    n : int
+        Dimension.
+    inside : callable
+        ``inside(theta)`` → boolean mask, True where a value is wanted. It must
+        select the two ends of the spectrum of ``T`` (``θ ≥ t₊`` or ``θ ≤ t₋``),
+        which is what an interval of ``λ`` around the shift is.
+    count : int
+        How many eigenvalues of ``T`` pass ``inside``, known ones included (from
+        an inertia count).
+    block, tol, max_basis, seed, known, products
+        As for :func:`block_lanczos` (``max_basis`` defaults to ``8·count + 40b``).
+
+    Returns
+    -------
+    theta : ndarray, shape (count,)
+        Eigenvalues of ``T`` passing ``inside``, ascending.
+    vectors : ndarray, shape (n, count)
+        Orthonormal eigenvectors.
+    applications : int
+        Columns ``T`` was applied to.
+
+    Raises
+    ------
+    RuntimeError
+        If more Ritz values than ``count`` pass ``inside`` (the count is wrong),
+        or the basis reaches ``max_basis`` first.
+    """
+    b = int(block)
+    limit = int(min(n, max_basis or 8 * count + 40 * b))
+    kry = _Krylov(apply, n, b, limit, seed, known, products)
+    p0 = kry.p0
+    known_in = inside(kry.known_theta)
+    want = count - int(np.count_nonzero(known_in))
+    if want < 0:
+        raise RuntimeError(f"{p0 - want} known pairs pass, but only {count} eigenvalues")
+    next_check = want + 4 * b
+    while True:
+        if kry.size >= limit or kry.done >= n:
+            raise RuntimeError(f"interval Lanczos: no convergence of {want} pairs in a basis "
+                               f"of {kry.size}")
+        kry.extend()
+        if kry.size < next_check and kry.size < limit:
+            continue
+        theta, s, res = kry.ritz()
+        mask = inside(theta)
+        found = int(np.count_nonzero(mask))
+        if found > want:
+            raise RuntimeError(f"{found} Ritz values in the interval, but the inertia counts "
+                               f"{want}")
+        scale = max(np.abs(theta).max(), np.abs(kry.known_theta).max(initial=0.0))
+        ok = kry.converged(theta[mask], res[mask], tol, scale)
+        log.debug("interval Lanczos: basis %d, %d in the interval, %d/%d converged",
+                  kry.size, found, int(ok.sum()), want)
+        if found == want and ok.all():
+            values = np.concatenate([kry.known_theta[known_in], theta[mask]])
+            vecs = np.hstack([kry.basis[:, :p0][:, known_in], kry.vectors(s[:, mask])])
+            order = np.argsort(values)
+            return values[order], vecs[:, order], kry.size
+        next_check = kry.size + 2 * b

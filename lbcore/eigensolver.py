@@ -1,19 +1,21 @@
 """The k smallest eigenpairs of ``C f = λ B f`` (Eq. 4).
 
 Because ``B`` is diagonal the problem is solved in the standard form
-``A = B^{-1/2} C B^{-1/2}``, ``y = B^{1/2} f``, in shift-invert mode about a small
-negative shift ``σ = −1 / area`` (so ``C − σB`` is positive definite and is
-factorised once by a sparse Cholesky, CHOLMOD through ``cholespy``). Eigenvectors
+``A = B^{-1/2} C B^{-1/2}``, ``y = B^{1/2} f``, in shift-invert mode. Eigenvectors
 come back B-orthonormal (``ΦᵀBΦ = I``) and sorted by ascending eigenvalue.
 
-``block`` (the default) is our block Lanczos in BLAS-3
-(:mod:`lbcore.block_lanczos`), on the same factorisation: the same eigenvalues as
-ARPACK to 1e-12, 1.8–2.4× faster than ARPACK at 45,225 vertices and k = 300 on
-this machine and 0.9–1.5× at 20,081 (``benchmarks/eigensolve.py``; the machine
-is shared, so the ratios move); should it ever not converge it falls back to
-ARPACK. ``arpack`` is scipy's ``eigsh`` (implicitly restarted Lanczos), the
-method the paper's Matlab ``eigs`` uses too. ``dense`` is LAPACK on the full
-matrix, for small meshes and tests.
+``slice`` (the default where Intel MKL is installed) cuts the band into slices
+whose eigenvalue counts come from inertias of ``C − tB`` (PARDISO's LDLᵀ) and
+solves one slice per core by block Lanczos (:mod:`lbcore.slicing`); the count
+proves that no eigenvalue is missed. ``block`` is one block Lanczos run about
+a small negative shift ``σ = −1 / area`` (so ``C − σB`` is positive definite and
+CHOLMOD's Cholesky, through ``cholespy``, factorises it): the default where MKL
+is not installed. ``arpack`` is scipy's ``eigsh`` (implicitly restarted Lanczos)
+on that Cholesky factor, the method the paper's Matlab ``eigs`` and LaPy use.
+``dense`` is LAPACK on the full matrix, for small meshes and tests. Speeds
+side by side: ``benchmarks/eigensolve.py`` and the README. Should ``slice`` or
+``block`` ever fail, the next method down runs instead (with a warning) and
+``Eigenbasis.solver`` names it.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import mkl, slicing
 from .block_lanczos import block_lanczos
 from .operators import Operators
 
@@ -34,8 +37,8 @@ __all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis", "Chole
 
 log = logging.getLogger(__name__)
 
-SOLVERS = ("block", "arpack", "dense")
-DEFAULT_SOLVER = "block"
+SOLVERS = ("slice", "block", "arpack", "dense")
+DEFAULT_SOLVER = "slice" if slicing.available() else "block"
 
 
 @dataclass(frozen=True)
@@ -178,14 +181,14 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         Stiffness and mass.
     k : int
         Number of eigenpairs, ``1 <= k < n_free``.
-    solver : {"arpack", "block", "dense"}
-        See the module docstring (``block`` solves meshes of up to 1,500 vertices
-        densely; ``Eigenbasis.solver`` names the method that ran).
+    solver : {"slice", "block", "arpack", "dense"}
+        See the module docstring (``slice`` and ``block`` solve meshes of up to
+        1,500 vertices densely; ``Eigenbasis.solver`` names the method that ran).
     seed : int
         Seeds the start vector, so a result is reproducible.
     progress : callable, optional
         Called with partial eigenbases (the first modes that have converged, in
-        order) while ``block`` works; the other solvers never call it.
+        order) while ``slice`` or ``block`` works; the others never call it.
 
     Returns
     -------
@@ -205,16 +208,26 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
     if solver not in SOLVERS:
         raise ValueError(f"unknown eigensolver {solver!r}; allowed: {', '.join(SOLVERS)}")
     used = solver
-    if solver == "dense" or (solver == "block" and n <= 1500):
+    if solver == "dense" or (solver in ("slice", "block") and n <= 1500):
         vals, vecs = _dense(c, m, int(k))
         used = "dense"
-    elif solver == "block":
+    elif solver in ("slice", "block"):
         partial = None
         if progress is not None:
             def partial(vals: np.ndarray, vecs: np.ndarray) -> None:
-                progress(_finish(ops, c, m, vals, vecs, "block (partial)"))
+                progress(_finish(ops, c, m, vals, vecs, f"{solver} (partial)"))
 
-        vals, vecs, used = _block(c, m, int(k), seed, ops.boundary == "neumann", partial)
+        neumann = ops.boundary == "neumann"
+        if solver == "slice":
+            try:
+                vals, vecs, report = slicing.sliced_eigenpairs(c, m, int(k), neumann, seed=seed,
+                                                               progress=partial)
+                log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
+            except (RuntimeError, mkl.MKLUnavailable) as exc:
+                log.warning("spectrum slicing failed (%s); block Lanczos instead", exc)
+                used = "block"
+        if used == "block":
+            vals, vecs, used = _block(c, m, int(k), seed, neumann, partial)
     else:
         vals, vecs = _arpack(c, m, int(k), seed)
     return _finish(ops, c, m, vals, vecs, used)

@@ -1,0 +1,190 @@
+"""Spectrum slicing (lbcore.slicing) on PARDISO's inertia (lbcore.mkl), against LAPACK."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from lbcore import eigensolver, mkl, slicing
+from lbcore.block_lanczos import NUMPY_PRODUCTS, interval_lanczos
+from lbcore.eigensolver import residuals, solve_eigenbasis
+from lbcore.mesh import disk_mesh
+from lbcore.model import PRESETS
+from lbcore.operators import assemble
+from lbcore.surface import model_surface
+
+pytestmark = pytest.mark.skipif(not mkl.available(), reason="Intel MKL is not installed")
+
+
+def _dense(ops, k=None):
+    c, m = ops.restricted()
+    vals = sla.eigh(c.toarray(), np.diag(m), eigvals_only=True,
+                    subset_by_index=None if k is None else [0, k - 1])
+    return vals
+
+
+@pytest.fixture(scope="module")
+def ops_b():
+    s = model_surface(PRESETS["A"], 24, 90.0, seed=2)  # 1,793 vertices
+    return assemble(s.vertices, s.faces)
+
+
+@pytest.fixture(scope="module")
+def spectrum_b(ops_b):
+    return _dense(ops_b)
+
+
+def test_inertia_counts_the_eigenvalues_below_the_shift(ops_b, spectrum_b):
+    c, m = ops_b.restricted()
+    vals = spectrum_b
+    for t in (-0.01, 0.5 * (vals[3] + vals[4]), 7.3, 41.0, 0.5 * (vals[200] + vals[201])):
+        f = mkl.SymmetricFactor(c - t * sp.diags(m))
+        assert f.negative == int(np.count_nonzero(vals < t))
+        assert f.negative + f.positive == len(m)
+        assert f.perturbed == 0
+
+
+def test_indefinite_solves_are_accurate(ops_b):
+    c, m = ops_b.restricted()
+    a = (c - 20.0 * sp.diags(m)).tocsc()
+    rhs = np.random.default_rng(0).standard_normal((len(m), 9))
+    f = mkl.SymmetricFactor(a)
+    x = f.solve(rhs)
+    scale = np.abs(x).max()
+    np.testing.assert_allclose(x, sp.linalg.spsolve(a, rhs), atol=1e-10 * scale)
+    np.testing.assert_allclose(f.solve(rhs[:, 3]), x[:, 3], atol=1e-12 * scale)
+    g = mkl.SymmetricFactor.from_upper(*_upper(a), ordering=f.ordering)
+    np.testing.assert_allclose(g.solve(rhs), x, atol=1e-10 * scale)
+    b = (c - 30.0 * sp.diags(m)).tocsc()
+    g.refactor(b)
+    np.testing.assert_allclose(b @ g.solve(rhs), rhs, atol=1e-9)
+
+
+def _upper(a):
+    u = sp.triu(a, format="csr")
+    u.sort_indices()
+    return u.indptr, u.indices, u.data
+
+
+def test_factor_rejects_a_missing_diagonal():
+    a = sp.csr_matrix(np.array([[0.0, 1.0], [1.0, 2.0]]))
+    with pytest.raises(ValueError, match="diagonal"):
+        mkl.SymmetricFactor(a)
+
+
+def test_mkl_products_match_numpy():
+    rng = np.random.default_rng(1)
+    a = np.asfortranarray(rng.standard_normal((500, 37)))
+    w = np.asfortranarray(rng.standard_normal((500, 8)))
+    h = mkl.at_b(a, w)
+    np.testing.assert_allclose(h, a.T @ w, rtol=1e-12, atol=1e-12)
+    expect = w - a @ h
+    mkl.sub_a_h(w, a, h)
+    np.testing.assert_allclose(w, expect, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(mkl.a_s(a, h), a @ h, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="Fortran"):
+        mkl.at_b(np.ascontiguousarray(a), w)
+
+
+@pytest.mark.parametrize("slices, block", [(1, 8), (3, 8), (5, 4)])
+def test_slices_give_the_dense_eigenpairs(ops_b, spectrum_b, slices, block):
+    c, m = ops_b.restricted()
+    k = 90
+    ref = spectrum_b[:k]
+    vals, vecs, report = slicing.sliced_eigenpairs(c, m, k, True, slices=slices, block=block)
+    np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-10)
+    assert abs(vals[0]) < 1e-12
+    np.testing.assert_allclose(vecs.T @ (m[:, None] * vecs), np.eye(k), atol=1e-10)
+    assert residuals(c, m, vals, vecs).max() <= 1e-8
+    # The counts are the inertias of the cuts, and every slice got what it counted.
+    dense_all = spectrum_b
+    for t, n_below in zip(report.cuts, report.counts, strict=True):
+        assert n_below == np.count_nonzero(dense_all < t)
+    assert report.counts[-1] >= k and len(report.solves) == slices
+
+
+def test_degenerate_pairs_are_all_found_whatever_the_cuts():
+    # The flat disk: cos(mθ), sin(mθ) pairs; many cuts, so some fall between pair members
+    # in floating point and some slices start or end inside a cluster.
+    xy, faces = disk_mesh(30, 5.0)
+    ops = assemble(np.column_stack([xy, np.zeros(len(xy))]), faces)
+    c, m = ops.restricted()
+    ref = _dense(ops, 120)
+    assert np.isclose(ref[1:-1], ref[2:], rtol=1e-3).sum() >= 10  # the test has clusters
+    for slices in (2, 7):
+        vals, vecs, _ = slicing.sliced_eigenpairs(c, m, 120, True, slices=slices)
+        np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-10)
+        np.testing.assert_allclose(vecs.T @ (m[:, None] * vecs), np.eye(120), atol=1e-10)
+
+
+def test_dirichlet_slices():
+    s = model_surface(PRESETS["A"], 24, None)
+    ops = assemble(s.vertices, s.faces, "dirichlet")
+    c, m = ops.restricted()
+    ref = _dense(ops, 50)
+    vals, vecs, _ = slicing.sliced_eigenpairs(c, m, 50, False, slices=2)
+    np.testing.assert_allclose(vals, ref, rtol=1e-10)
+    assert vals[0] > 0.05
+
+
+def test_progress_reports_the_lowest_slices_in_order(ops_b):
+    c, m = ops_b.restricted()
+    seen = []
+    vals, vecs, _ = slicing.sliced_eigenpairs(c, m, 80, True, slices=4,
+                                              progress=lambda v, x: seen.append((v, x)))
+    assert len(seen) == 3
+    sizes = [len(v) for v, _ in seen]
+    assert sizes == sorted(sizes) and sizes[0] >= 10
+    for v, x in seen:
+        np.testing.assert_allclose(v, vals[:len(v)], rtol=1e-12)
+        np.testing.assert_allclose(np.abs(x), np.abs(vecs[:, :len(v)]), atol=1e-8)
+
+
+def test_a_wrong_count_is_caught_not_returned(ops_b, spectrum_b):
+    # If the inertia said fewer eigenvalues than there are, Ritz values would pile up
+    # in the interval beyond the count: that is an error, never a silent answer.
+    c, m = ops_b.restricted()
+    root = np.sqrt(m)[:, None]
+    sigma, lo, hi = 10.0, 5.0, 15.0
+    f = mkl.SymmetricFactor(c - sigma * sp.diags(m))
+    true = int(np.count_nonzero((spectrum_b >= lo) & (spectrum_b < hi)))
+
+    def inside(theta):
+        lam = sigma + 1.0 / theta
+        return (lam >= lo) & (lam < hi)
+
+    def apply(y):
+        return root * f.solve(root * y)
+
+    theta, y, _ = interval_lanczos(apply, len(m), inside, true, 8, products=NUMPY_PRODUCTS)
+    assert len(theta) == true
+    with pytest.raises(RuntimeError, match="inertia counts"):
+        interval_lanczos(apply, len(m), inside, true - 1, 8)
+
+
+@pytest.mark.parametrize("grid, k", [(24, 60), (40, 150)])
+def test_slice_solver_agrees_with_arpack(grid, k):
+    s = model_surface(PRESETS["A"], grid, 90.0, seed=1)
+    ops = assemble(s.vertices, s.faces)
+    fast = solve_eigenbasis(ops, k, "slice", seed=3)
+    ref = solve_eigenbasis(ops, k, "arpack")
+    assert fast.solver == "slice"
+    np.testing.assert_allclose(fast.values[1:], ref.values[1:], rtol=1e-10)
+    gram = fast.vectors.T @ (ops.mass[:, None] * fast.vectors)
+    np.testing.assert_allclose(gram, np.eye(k), atol=1e-10)
+    assert fast.max_residual <= 1e-6
+
+
+def test_slice_is_the_default_and_falls_back_to_block(monkeypatch):
+    assert eigensolver.DEFAULT_SOLVER == "slice"
+    s = model_surface(PRESETS["A"], 40, 90.0, seed=1)
+    ops = assemble(s.vertices, s.faces)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated failure")
+
+    monkeypatch.setattr(slicing, "sliced_eigenpairs", broken)
+    e = solve_eigenbasis(ops, 30)
+    assert e.solver == "block"
+    ref = solve_eigenbasis(ops, 30, "arpack")
+    np.testing.assert_allclose(e.values[1:], ref.values[1:], rtol=1e-10)
