@@ -1,15 +1,18 @@
-"""Eigensolver benchmark: our block Lanczos against ARPACK (scipy eigsh) and LaPy, side by side.
+"""Eigensolver benchmark: our solvers against ARPACK (scipy eigsh) and LaPy, side by side.
 
 Builds test A at the paper's densities and, in one run, times for each mesh:
 
-* ``block``  lbcore's default: block shift-invert Lanczos on CHOLMOD (cholespy);
-* ``arpack`` scipy ``eigsh`` in shift-invert mode on the same factorisation;
+* ``slice``  lbcore's default: spectrum slicing on PARDISO inertias, a slice per core;
+* ``block``  one block shift-invert Lanczos on CHOLMOD (cholespy), the default without MKL;
+* ``arpack`` scipy ``eigsh`` in shift-invert mode on the CHOLMOD factorisation;
 * ``lapy``   LaPy's ``Solver(lump=True).eigs`` on its own operators (eigsh with its solver),
-  with our block solver run on LaPy's very operators for the agreement check.
+  with our default solver run on LaPy's very operators for the agreement check.
 
-Prints a Markdown table of times, ratios and errors. Run::
+Prints a Markdown table: time, how many times slower than ``slice`` (the speed-up of
+the default), the largest relative eigenvalue difference to ARPACK (to our solver for
+LaPy's row), ‖ΦᵀBΦ−I‖ and the largest residual. Run::
 
-    python benchmarks/eigensolve.py [--densities 20081,45225] [--k 300]
+    python benchmarks/eigensolve.py [--densities 20081,45225] [--k 300] [--no-lapy]
 """
 
 from __future__ import annotations
@@ -65,19 +68,23 @@ def main() -> None:
     ap.add_argument("--no-lapy", action="store_true")
     args = ap.parse_args()
     print(f"machine: {machine()}\n")
-    print("| vertices | k | solver | time s | ratio to block | max rel. eigenvalue diff "
+    print("| vertices | k | solver | time s | × slice | max rel. eigenvalue diff "
           "| ‖ΦᵀBΦ−I‖ | max residual |")
     print("| ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: |")
     for dens in (int(d) for d in args.densities.split(",")):
         s = model_surface(PRESETS["A"], grid_for_density(dens), 90.0, seed=0)
         ops = assemble(s.vertices, s.faces)
-        fast, t_fast = timed(lambda ops=ops: solve_eigenbasis(ops, args.k, "block"))
-        ref, t_ref = timed(lambda ops=ops: solve_eigenbasis(ops, args.k, "arpack"))
-        rows = [("block (lbcore)", t_fast, fast, rel_err(fast.values, ref.values)),
-                ("arpack (scipy eigsh)", t_ref, ref, 0.0)]
-        for name, t, e, d in rows:
-            print(f"| {dens:,} | {args.k} | {name} | {t:.2f} | {t / t_fast:.2f} | {d:.1e} "
-                  f"| {orth_err(e.vectors, ops.mass):.1e} | {e.max_residual:.1e} |", flush=True)
+        runs = {}
+        for name in ("slice", "block", "arpack"):
+            runs[name] = timed(lambda ops=ops, name=name: solve_eigenbasis(ops, args.k, name))
+        t_fast = runs["slice"][1]
+        ref = runs["arpack"][0]
+        labels = {"slice": "slice (lbcore default)", "block": "block (lbcore, no MKL)",
+                  "arpack": "arpack (scipy eigsh)"}
+        for name, (e, t) in runs.items():
+            print(f"| {dens:,} | {args.k} | {labels[name]} | {t:.2f} | {t / t_fast:.2f} "
+                  f"| {rel_err(e.values, ref.values):.1e} | {orth_err(e.vectors, ops.mass):.1e} "
+                  f"| {e.max_residual:.1e} |", flush=True)
         if not args.no_lapy:
             from lapy import Solver, TriaMesh
 
@@ -86,7 +93,7 @@ def main() -> None:
             (lvals, lvecs), t_lapy = timed(lambda solver=solver: solver.eigs(k=args.k))
             lmass = np.asarray(solver.mass.diagonal()).ravel()
             lops = Operators(sp.csc_matrix(solver.stiffness), lmass, np.arange(len(lmass)))
-            ours = solve_eigenbasis(lops, args.k, "block")
+            ours = solve_eigenbasis(lops, args.k)
             res = residuals(lops.stiffness, lmass, lvals, lvecs).max()
             print(f"| {dens:,} | {args.k} | lapy Solver(lump=True).eigs | {t_lapy:.2f} "
                   f"| {t_lapy / t_fast:.2f} | {rel_err(ours.values, lvals):.1e} "

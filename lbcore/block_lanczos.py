@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["block_lanczos", "interval_lanczos", "Products", "NUMPY_PRODUCTS"]
+__all__ = ["block_lanczos", "interval_lanczos", "Target", "Products", "NUMPY_PRODUCTS"]
 
 log = logging.getLogger(__name__)
 
@@ -328,11 +328,15 @@ def block_lanczos(
             next_check = m + max(2 * b, b * (-(-ahead // b)))
 
 
+Target = tuple[Callable[[np.ndarray], np.ndarray], int]
+"""What :func:`interval_lanczos` looks for: ``(inside, count)``."""
+
+
 def interval_lanczos(
     apply: Callable[[np.ndarray], np.ndarray],
     n: int,
-    inside: Callable[[np.ndarray], np.ndarray],
-    count: int,
+    target: Target | Callable[[], Target],
+    expected: int | None = None,
     block: int = 8,
     tol: float = 1e-11,
     max_basis: int | None = None,
@@ -348,13 +352,16 @@ def interval_lanczos(
         ``apply(X)`` returns ``T @ X`` for a block ``X`` of shape (n, b).
     n : int
         Dimension.
-    inside : callable
+    target : (inside, count), or a callable returning it
         ``inside(theta)`` → boolean mask, True where a value is wanted. It must
         select the two ends of the spectrum of ``T`` (``θ ≥ t₊`` or ``θ ≤ t₋``),
-        which is what an interval of ``λ`` around the shift is.
-    count : int
-        How many eigenvalues of ``T`` pass ``inside``, known ones included (from
-        an inertia count).
+        which is what an interval of ``λ`` around the shift is. ``count`` is how
+        many eigenvalues of ``T`` pass ``inside``, known ones included (from an
+        inertia count). A callable is called (once, and it may block) at the first
+        convergence check, so the count can be computed while the basis grows.
+    expected : int, optional
+        The count to plan with until a callable ``target`` has answered
+        (required with one).
     block, tol, max_basis, seed, known, products
         As for :func:`block_lanczos` (``max_basis`` defaults to ``8·count + 40b``).
 
@@ -374,21 +381,35 @@ def interval_lanczos(
         or the basis reaches ``max_basis`` first.
     """
     b = int(block)
-    limit = int(min(n, max_basis or 8 * count + 40 * b))
+    pending = target if callable(target) else None
+    if pending is None:
+        inside, count = target
+        expected = count
+    elif expected is None:
+        raise ValueError("a deferred target needs the expected count")
+    limit = int(min(n, max_basis or 8 * expected + 40 * b))
     kry = _Krylov(apply, n, b, limit, seed, known, products)
     p0 = kry.p0
-    known_in = inside(kry.known_theta)
-    want = count - int(np.count_nonzero(known_in))
-    if want < 0:
-        raise RuntimeError(f"{p0 - want} known pairs pass, but only {count} eigenvalues")
-    next_check = want + 4 * b
+    # Pairs converge at a steady rate once they start (about 0.8 per Krylov vector, after
+    # some 1.3 × count vectors): check first there, then where the rate says the last one
+    # will be, each check being a dense eigensolve of the projected matrix.
+    next_check = int(1.3 * max(expected - p0, 0)) + 2 * b
+    last = None  # (basis size, converged) at the previous check
     while True:
         if kry.size >= limit or kry.done >= n:
-            raise RuntimeError(f"interval Lanczos: no convergence of {want} pairs in a basis "
-                               f"of {kry.size}")
+            raise RuntimeError(f"interval Lanczos: no convergence of {expected} pairs in a "
+                               f"basis of {kry.size}")
         kry.extend()
         if kry.size < next_check and kry.size < limit:
             continue
+        if pending is not None:
+            inside, count = pending()
+            pending = None
+            limit = int(min(n, max_basis or 8 * count + 40 * b, kry.basis.shape[1] - p0 - 2 * b))
+        known_in = inside(kry.known_theta)
+        want = count - int(np.count_nonzero(known_in))
+        if want < 0:
+            raise RuntimeError(f"{p0 - want} known pairs pass, but only {count} eigenvalues")
         theta, s, res = kry.ritz()
         mask = inside(theta)
         found = int(np.count_nonzero(mask))
@@ -404,4 +425,10 @@ def interval_lanczos(
             vecs = np.hstack([kry.basis[:, :p0][:, known_in], kry.vectors(s[:, mask])])
             order = np.argsort(values)
             return values[order], vecs[:, order], kry.size
-        next_check = kry.size + 2 * b
+        done = int(ok.sum())
+        ahead = 2 * b
+        if last is not None and done > last[1]:
+            rate = (done - last[1]) / (kry.size - last[0])
+            ahead = max(ahead, min(int(0.8 * (want - done) / rate), kry.size // 3))
+        last = (kry.size, done)
+        next_check = kry.size + b * (-(-ahead // b))

@@ -199,8 +199,22 @@ class SymmetricFactor:
         self._setup(indptr, indices, data, ordering)
         return self
 
+    @classmethod
+    def ordering_of(cls, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray
+                    ) -> np.ndarray:
+        """METIS's fill-reducing permutation for this pattern, shape (n,); no factor kept.
+
+        Same arguments as :meth:`from_upper`. The analysis alone, so that threads
+        factorising matrices of one pattern share one ordering.
+        """
+        self = cls.__new__(cls)
+        self._setup(indptr, indices, data, None, phase=11)
+        order = self.ordering
+        del self
+        return order
+
     def _setup(self, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray,
-               ordering: np.ndarray | None) -> None:
+               ordering: np.ndarray | None, phase: int = 12) -> None:
         self._lib = _load()
         self.n = int(len(indptr) - 1)
         self._indptr = np.ascontiguousarray(indptr, dtype=np.int32)
@@ -228,7 +242,7 @@ class SymmetricFactor:
             self._perm = np.ascontiguousarray(ordering, dtype=np.int32).copy()
         self._iparm = iparm
         self._alive = False
-        self._call(12)
+        self._call(phase)
         self._alive = True
 
     @property

@@ -1,9 +1,10 @@
 """Spectrum slicing: the ``k`` smallest eigenpairs of ``C φ = λ B φ``, a slice per core.
 
 The band ``[0, λ_k]`` is cut into slices of about :data:`PAIRS_PER_SLICE`
-eigenvalues. An ``LDLᵀ`` of ``C − tB`` at every cut ``t`` (PARDISO,
-:mod:`lbcore.mkl`) counts the eigenvalues below it (Sylvester's law of inertia),
-so each slice knows exactly how many eigenvalues it holds. Each slice is then
+eigenvalues, as many as there are cores or a multiple. An ``LDLᵀ`` of ``C − tB``
+at every cut ``t`` (PARDISO, :mod:`lbcore.mkl`) counts the eigenvalues below it
+(Sylvester's law of inertia), so each slice knows exactly how many eigenvalues it
+holds; slice 0 starts on a cut from Weyl's law while the counts are being made. Each slice is then
 solved on its own, in a thread of its own (one per core), by block Lanczos in
 shift-invert mode about its midpoint (:func:`lbcore.block_lanczos.interval_lanczos`):
 ``T = B^{1/2} (C − σB)⁻¹ B^{1/2}``, ``θ = 1 / (λ − σ)``; the slice is done when
@@ -12,7 +13,7 @@ guarantees that they are all of its eigenvalues — none missed, none twice.
 
 Why slices: a single shift below the band needs a Krylov basis of ~4k vectors
 whose orthogonalisation (∝ n·(4k)²) and Rayleigh–Ritz steps (∝ (4k)³) dominate;
-four slices of ~75 pairs need bases of ~320 each (∝ 4·n·320², a quarter of the
+two slices of ~150 pairs need bases of ~400 each (∝ 2·n·400², a fifth of the
 work), and they are independent, so both cores work with no synchronisation.
 A slice's factorisation is indefinite, which CHOLMOD's Cholesky cannot do.
 
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -35,11 +37,12 @@ import scipy.sparse as sp
 from . import mkl
 from .block_lanczos import Products, interval_lanczos
 
-__all__ = ["PAIRS_PER_SLICE", "SliceReport", "sliced_eigenpairs", "available"]
+__all__ = ["PAIRS_PER_SLICE", "SliceReport", "available", "default_slices",
+           "sliced_eigenpairs"]
 
 log = logging.getLogger(__name__)
 
-PAIRS_PER_SLICE = 75
+PAIRS_PER_SLICE = 150
 MKL_PRODUCTS = Products(mkl.at_b, mkl.sub_a_h, mkl.a_s)
 
 
@@ -88,11 +91,8 @@ class _Pencil:
         return data
 
     def factor(self, t: float) -> mkl.SymmetricFactor:
-        f = mkl.SymmetricFactor.from_upper(self.indptr, self.indices, self.values(t),
-                                           self.ordering)
-        if self.ordering is None:
-            self.ordering = f.ordering
-        return f
+        return mkl.SymmetricFactor.from_upper(self.indptr, self.indices, self.values(t),
+                                              self.ordering)
 
 
 def _count(pencil: _Pencil, factor: mkl.SymmetricFactor, t: float, spacing: float
@@ -106,11 +106,39 @@ def _count(pencil: _Pencil, factor: mkl.SymmetricFactor, t: float, spacing: floa
     raise RuntimeError(f"every cut near {t:.6g} falls on an eigenvalue")
 
 
-def _cuts(pencil: _Pencil, k: int, area: float, slices: int | None
+def default_slices(k: int, workers: int) -> int:
+    """Slices for ``k`` pairs on ``workers`` threads: a multiple of the threads, ~150 pairs each.
+
+    Bigger slices need fewer Krylov vectors per pair (a slice's basis is about its
+    pairs plus ~250, whatever its size) but more orthogonalisation (∝ basis²); on this
+    machine, two slices of 150 beat four of 75 by 10–25 % at k = 300.
+    """
+    if k < 16 * workers:
+        return max(1, min(workers, k // 8))
+    return workers * max(1, int(round(k / (PAIRS_PER_SLICE * workers))))
+
+
+def _fractions(slices: int) -> np.ndarray:
+    """Where the cuts fall, as fractions of the band's top, shape (slices,)."""
+    # Higher slices need more Krylov vectors for as many pairs (the spectrum is denser
+    # there and farther from the shift relative to the slice): give them narrower slices.
+    weights = 1.0 / (1.0 + 0.2 * np.arange(slices))
+    return np.cumsum(weights) / weights.sum()
+
+
+def _weyl(k: int, area: float) -> float:
+    """Weyl's law for a surface, ``N(λ) ≈ area · λ / 4π``: the λ with ``k`` below it."""
+    return 4.0 * np.pi * k / area
+
+
+def _cuts(pencil: _Pencil, k: int, area: float, slices: int, first: float
           ) -> tuple[np.ndarray, np.ndarray]:
-    """Slice boundaries and the eigenvalue counts below them; the last count is ≥ k."""
-    # Weyl's law for a surface: N(λ) ≈ area · λ / 4π.
-    upper = 4.0 * np.pi * k / area
+    """Slice boundaries and the eigenvalue counts below them; the last count is ≥ k.
+
+    ``first`` is the first inner cut (chosen before, so that slice 0 can start
+    while this runs); the top cut is searched for, the others follow it.
+    """
+    upper = _weyl(k, area)
     spacing = upper / k
     factor = pencil.factor(upper)
     counted = factor.negative
@@ -122,20 +150,31 @@ def _cuts(pencil: _Pencil, k: int, area: float, slices: int | None
         upper, counted = _count(pencil, factor, upper, spacing)
     else:
         raise RuntimeError(f"no cut found with {k} to {k + slack} eigenvalues below it")
-    s = slices or max(1, min(int(round(k / PAIRS_PER_SLICE)), k // 8))
-    cuts = np.concatenate([[-1.0 / area], upper * np.arange(1, s + 1) / s])
-    counts = np.zeros(s + 1, dtype=int)  # C is positive semidefinite: none below -1/area
-    for i in range(1, s):
-        cuts[i], counts[i] = _count(pencil, factor, cuts[i], spacing)
-    counts[s] = counted
+    cuts = np.concatenate([[-1.0 / area], upper * _fractions(slices)])
+    if slices > 1 and first < upper:
+        cuts[1] = first
+    counts = np.zeros(slices + 1, dtype=int)  # C is positive semidefinite: none below -1/area
+    for i in range(1, slices):
+        cuts[i], counts[i] = _count(pencil, factor, max(cuts[i], cuts[i - 1] + spacing),
+                                    spacing)
+    counts[slices] = counted
     return cuts, counts
 
 
-def _solve_slice(pencil: _Pencil, root: np.ndarray, lo: float, hi: float, count: int,
-                 known: np.ndarray | None, block: int, tol: float, seed: int
-                 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """The ``count`` eigenpairs with ``lo ≤ λ < hi``: (λ ascending, φ (n, count), solves)."""
+Bounds = tuple[float, float, int]
+"""A slice: ``(lo, hi, count)``, the eigenvalues ``lo ≤ λ < hi`` and how many."""
+
+
+def _solve_slice(pencil: _Pencil, root: np.ndarray, guess: tuple[float, float, int],
+                 bounds: Callable[[], Bounds], known: np.ndarray | None, block: int,
+                 tol: float, seed: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """One slice's eigenpairs: (λ ascending, φ (n, count), solves).
+
+    ``guess`` places the shift and plans the basis; ``bounds`` (which may block until
+    the inertia counts are done) says what the slice must find.
+    """
     last: RuntimeError | None = None
+    lo, hi, expected = guess
     for attempt, where in enumerate((0.5, 0.4)):  # a shift on an eigenvalue: move it
         sigma = lo + where * (hi - lo)
         factor = pencil.factor(sigma)
@@ -143,18 +182,24 @@ def _solve_slice(pencil: _Pencil, root: np.ndarray, lo: float, hi: float, count:
         def apply(y: np.ndarray, factor: mkl.SymmetricFactor = factor) -> np.ndarray:
             return root * factor.solve(root * y)
 
-        def inside(theta: np.ndarray, sigma: float = sigma) -> np.ndarray:
-            lam = sigma + 1.0 / np.where(theta == 0, np.inf, theta)
-            return (lam >= lo) & (lam < hi)
+        def target(sigma: float = sigma) -> tuple[Callable[[np.ndarray], np.ndarray], int]:
+            a, b, count = bounds()
+
+            def inside(ritz: np.ndarray) -> np.ndarray:
+                lam = sigma + 1.0 / np.where(ritz == 0, np.inf, ritz)
+                return (lam >= a) & (lam < b)
+
+            return inside, count
 
         deflate = None
         if known is not None:
             deflate = (np.array([1.0 / (0.0 - sigma)]), known)
         try:
-            theta, y, solves = interval_lanczos(apply, len(root), inside, count, block, tol,
+            theta, y, solves = interval_lanczos(apply, len(root), target, expected, block, tol,
                                                 seed=seed + attempt, known=deflate,
                                                 products=MKL_PRODUCTS)
         except RuntimeError as exc:
+            lo, hi, expected = bounds()
             log.warning("slice [%.4g, %.4g): %s; shifting", lo, hi, exc)
             last = exc
             continue
@@ -202,7 +247,7 @@ def sliced_eigenpairs(
     seed : int
         Seeds the start blocks.
     slices : int, optional
-        Number of slices (default ``k / PAIRS_PER_SLICE``, rounded).
+        Number of slices (default :func:`default_slices`).
     block : int
         Block size of each slice's Lanczos.
     tol : float
@@ -228,35 +273,53 @@ def sliced_eigenpairs(
     """
     from threadpoolctl import threadpool_limits
 
+    t0 = time.perf_counter()
     mass = np.asarray(mass, dtype=float)
     n = len(mass)
     area = float(mass.sum())
     root = np.sqrt(mass)[:, None]
     pencil = _Pencil(stiffness, mass)
-    cuts, counts = _cuts(pencil, int(k), area, slices)
-    s = len(cuts) - 1
+    threads = _workers(workers)
+    s = int(slices or default_slices(int(k), threads))
+    threads = max(1, min(threads, s))
     known = root / np.sqrt(area) if neumann else None
-    threads = max(1, min(_workers(workers), s))
-    log.debug("slicing: cuts %s, counts %s, %d threads", np.round(cuts, 4), counts, threads)
+    # Slice 0 starts at once on a cut from Weyl's law while another thread counts the
+    # inertias (its count is needed only at its first convergence check).
+    first = _weyl(int(k), area) * _fractions(s)[0]
+    guess = (-1.0 / area, first, int(k * _fractions(s)[0]))
     values, vectors, solves = [], [], []
+    # METIS once, here, not in every thread.
+    pencil.ordering = mkl.SymmetricFactor.ordering_of(pencil.indptr, pencil.indices,
+                                                      pencil.values(-1.0 / area))
     # One BLAS thread per slice thread: each core runs one slice.
     with threadpool_limits(1 if threads > 1 else None, user_api="blas"), \
             ThreadPoolExecutor(threads, thread_name_prefix="lbcore-slice") as pool:
-        futures = [
-            pool.submit(_solve_slice, pencil, root, cuts[i], cuts[i + 1],
-                        int(counts[i + 1] - counts[i]), known if i == 0 else None,
-                        block, tol, seed + 7919 * i)
-            for i in range(s) if counts[i + 1] > counts[i]
-        ]
+        planned = pool.submit(_cuts, pencil, int(k), area, s, first)
+        if threads == 1:
+            planned.result()
+
+        def bounds(i: int) -> Bounds:
+            cuts, counts = planned.result()
+            return float(cuts[i]), float(cuts[i + 1]), int(counts[i + 1] - counts[i])
+
+        futures = [pool.submit(_solve_slice, pencil, root, guess, lambda: bounds(0), known,
+                               block, tol, seed)]
+        cuts, counts = planned.result()
+        log.debug("slicing: cuts %s, counts %s, %d threads, %.3f s", np.round(cuts, 4),
+                  counts, threads, time.perf_counter() - t0)
+        futures += [pool.submit(_solve_slice, pencil, root, bounds(i),
+                                lambda i=i: bounds(i), None, block, tol, seed + 7919 * i)
+                    for i in range(1, s) if counts[i + 1] > counts[i]]
         try:
             for future in futures:
                 lam, phi, used = future.result()
+                log.debug("slicing: slice %d done at %.3f s (%d solves)", len(values),
+                          time.perf_counter() - t0, used)
                 values.append(lam)
                 vectors.append(phi)
                 solves.append(used)
                 if progress is not None and len(values) < len(futures):
-                    got = np.concatenate(values)
-                    progress(got, np.hstack(vectors))
+                    progress(np.concatenate(values), np.hstack(vectors))
         except BaseException:
             for future in futures:
                 future.cancel()

@@ -156,10 +156,17 @@ def test_a_wrong_count_is_caught_not_returned(ops_b, spectrum_b):
     def apply(y):
         return root * f.solve(root * y)
 
-    theta, y, _ = interval_lanczos(apply, len(m), inside, true, 8, products=NUMPY_PRODUCTS)
+    theta, y, _ = interval_lanczos(apply, len(m), (inside, true), products=NUMPY_PRODUCTS)
     assert len(theta) == true
+    lam = sigma + 1.0 / theta
+    assert np.all((lam >= lo) & (lam < hi))
+    np.testing.assert_allclose(np.sort(lam), spectrum_b[(spectrum_b >= lo) & (spectrum_b < hi)],
+                               rtol=1e-10)
+    # The same with the count handed over late, as the slicing does.
+    late, _, _ = interval_lanczos(apply, len(m), lambda: (inside, true), expected=true + 5)
+    np.testing.assert_allclose(late, theta, rtol=1e-12)
     with pytest.raises(RuntimeError, match="inertia counts"):
-        interval_lanczos(apply, len(m), inside, true - 1, 8)
+        interval_lanczos(apply, len(m), (inside, true - 1))
 
 
 @pytest.mark.parametrize("grid, k", [(24, 60), (40, 150)])
