@@ -17,7 +17,7 @@ import numpy as np
 
 from lbcore.analysis import build_surface, field_values
 from lbcore.curvature import estimate_curvature
-from lbcore.eigensolver import solve_eigenbasis
+from lbcore.eigensolver import Cancelled, solve_eigenbasis
 from lbcore.operators import assemble
 from lbcore.spectral import project, reconstruct
 
@@ -122,11 +122,11 @@ class _Cancelled(Exception):
 
 
 def _progressive_eigenbasis(ops, k: int, solver: str, seed: int) -> Iterator:
-    """The eigenbasis, preceded by partial ones as their modes converge (block solver).
+    """The eigenbasis, preceded by partial ones as their modes converge.
 
     The solve runs in a thread of this (engine) process so that partial bases can
     be yielded while it goes on; abandoning the generator (a newer job) stops the
-    solve at its next convergence check.
+    solve within a block of solves (``stop``), so it does not compete with the next.
     """
     found: queue.Queue = queue.Queue()
     cancel = threading.Event()
@@ -139,8 +139,9 @@ def _progressive_eigenbasis(ops, k: int, solver: str, seed: int) -> Iterator:
 
     def run() -> None:
         try:
-            outcome["basis"] = solve_eigenbasis(ops, k, solver, seed=seed, progress=progress)
-        except _Cancelled:
+            outcome["basis"] = solve_eigenbasis(ops, k, solver, seed=seed, progress=progress,
+                                                stop=cancel.is_set)
+        except (_Cancelled, Cancelled):
             pass
         except Exception as exc:  # noqa: BLE001 - handed to the generator, re-raised there
             outcome["error"] = exc

@@ -35,9 +35,14 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["block_lanczos", "interval_lanczos", "Target", "Products", "NUMPY_PRODUCTS"]
+__all__ = ["Cancelled", "block_lanczos", "interval_lanczos", "Target", "Products",
+           "NUMPY_PRODUCTS"]
 
 log = logging.getLogger(__name__)
+
+
+class Cancelled(Exception):
+    """The caller's ``stop`` said so; nothing is returned."""
 
 
 @dataclass(frozen=True)
@@ -215,6 +220,7 @@ def block_lanczos(
     known: tuple[np.ndarray, np.ndarray] | None = None,
     progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
     products: Products = NUMPY_PRODUCTS,
+    stop: Callable[[], bool] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """The ``k`` largest eigenpairs of a symmetric positive definite operator.
 
@@ -248,6 +254,9 @@ def block_lanczos(
         the pairs, so they come at geometric steps. It may raise to abort.
     products : Products
         The large matrix products (numpy's by default).
+    stop : callable, optional
+        Polled before every block; when it returns True the solve ends by raising
+        :class:`Cancelled` (a newer request in the viewer, say).
 
     Returns
     -------
@@ -293,6 +302,8 @@ def block_lanczos(
         return values[order], vecs[:, order]
 
     while True:
+        if stop is not None and stop():
+            raise Cancelled
         if kry.done - p0 > limit or kry.done >= n:
             raise RuntimeError(f"block Lanczos did not converge {k} pairs in a basis of "
                                f"{kry.size}")
@@ -343,6 +354,7 @@ def interval_lanczos(
     seed: int = 0,
     known: tuple[np.ndarray, np.ndarray] | None = None,
     products: Products = NUMPY_PRODUCTS,
+    stop: Callable[[], bool] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Every eigenpair of a symmetric operator whose ``θ`` passes ``inside``.
 
@@ -362,7 +374,7 @@ def interval_lanczos(
     expected : int, optional
         The count to plan with until a callable ``target`` has answered
         (required with one).
-    block, tol, max_basis, seed, known, products
+    block, tol, max_basis, seed, known, products, stop
         As for :func:`block_lanczos` (``max_basis`` defaults to ``8·count + 40b``).
 
     Returns
@@ -396,6 +408,8 @@ def interval_lanczos(
     next_check = int(1.3 * max(expected - p0, 0)) + 2 * b
     last = None  # (basis size, converged) at the previous check
     while True:
+        if stop is not None and stop():
+            raise Cancelled
         if kry.size >= limit or kry.done >= n:
             raise RuntimeError(f"interval Lanczos: no convergence of {expected} pairs in a "
                                f"basis of {kry.size}")

@@ -30,10 +30,11 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import mkl, slicing
-from .block_lanczos import block_lanczos
+from .block_lanczos import Cancelled, block_lanczos
 from .operators import Operators
 
-__all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis", "CholeskyFactor"]
+__all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis", "CholeskyFactor",
+           "Cancelled"]
 
 log = logging.getLogger(__name__)
 
@@ -139,6 +140,7 @@ def _arpack(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndar
 
 def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int, neumann: bool,
            progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
+           stop: Callable[[], bool] | None = None,
            ) -> tuple[np.ndarray, np.ndarray, str]:
     sigma = -1.0 / m.sum()
     root = np.sqrt(m)[:, None]
@@ -157,7 +159,7 @@ def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int, neumann: bool,
 
     try:
         theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed, known=known,
-                                         progress=relay)
+                                         progress=relay, stop=stop)
     except RuntimeError as exc:  # never seen on cornea meshes; ARPACK restarts instead
         log.warning("%s; falling back to ARPACK", exc)
         return (*_arpack(c, m, k, seed), "arpack")
@@ -172,7 +174,8 @@ def _dense(c: sp.csc_matrix, m: np.ndarray, k: int) -> tuple[np.ndarray, np.ndar
 
 def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
                      seed: int = 0,
-                     progress: Callable[[Eigenbasis], None] | None = None) -> Eigenbasis:
+                     progress: Callable[[Eigenbasis], None] | None = None,
+                     stop: Callable[[], bool] | None = None) -> Eigenbasis:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ``.
 
     Parameters
@@ -189,6 +192,9 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
     progress : callable, optional
         Called with partial eigenbases (the first modes that have converged, in
         order) while ``slice`` or ``block`` works; the others never call it.
+    stop : callable, optional
+        Polled by ``slice`` and ``block`` as they go; True ends the solve with
+        :class:`Cancelled` within a block of solves.
 
     Returns
     -------
@@ -221,13 +227,13 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         if solver == "slice":
             try:
                 vals, vecs, report = slicing.sliced_eigenpairs(c, m, int(k), neumann, seed=seed,
-                                                               progress=partial)
+                                                               progress=partial, stop=stop)
                 log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
             except (RuntimeError, mkl.MKLUnavailable) as exc:
                 log.warning("spectrum slicing failed (%s); block Lanczos instead", exc)
                 used = "block"
         if used == "block":
-            vals, vecs, used = _block(c, m, int(k), seed, neumann, partial)
+            vals, vecs, used = _block(c, m, int(k), seed, neumann, partial, stop)
     else:
         vals, vecs = _arpack(c, m, int(k), seed)
     return _finish(ops, c, m, vals, vecs, used)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -167,7 +168,8 @@ Bounds = tuple[float, float, int]
 
 def _solve_slice(pencil: _Pencil, root: np.ndarray, guess: tuple[float, float, int],
                  bounds: Callable[[], Bounds], known: np.ndarray | None, block: int,
-                 tol: float, seed: int) -> tuple[np.ndarray, np.ndarray, int]:
+                 tol: float, seed: int, stop: Callable[[], bool] | None
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
     """One slice's eigenpairs: (λ ascending, φ (n, count), solves).
 
     ``guess`` places the shift and plans the basis; ``bounds`` (which may block until
@@ -197,7 +199,7 @@ def _solve_slice(pencil: _Pencil, root: np.ndarray, guess: tuple[float, float, i
         try:
             theta, y, solves = interval_lanczos(apply, len(root), target, expected, block, tol,
                                                 seed=seed + attempt, known=deflate,
-                                                products=MKL_PRODUCTS)
+                                                products=MKL_PRODUCTS, stop=stop)
         except RuntimeError as exc:
             lo, hi, expected = bounds()
             log.warning("slice [%.4g, %.4g): %s; shifting", lo, hi, exc)
@@ -231,6 +233,7 @@ def sliced_eigenpairs(
     tol: float = 1e-11,
     workers: int | None = None,
     progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, SliceReport]:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ`` by spectrum slicing.
 
@@ -257,6 +260,9 @@ def sliced_eigenpairs(
     progress : callable, optional
         ``progress(values, vectors)`` with the pairs of the lowest slices as soon
         as they are done, in order (called on the calling thread).
+    stop : callable, optional
+        Polled by every slice before each block; True ends the solve with
+        :class:`lbcore.block_lanczos.Cancelled` (the slices stop within a block).
 
     Returns
     -------
@@ -288,6 +294,11 @@ def sliced_eigenpairs(
     first = _weyl(int(k), area) * _fractions(s)[0]
     guess = (-1.0 / area, first, int(k * _fractions(s)[0]))
     values, vectors, solves = [], [], []
+    halt = threading.Event()
+
+    def halted() -> bool:
+        return halt.is_set() or (stop is not None and stop())
+
     # METIS once, here, not in every thread.
     pencil.ordering = mkl.SymmetricFactor.ordering_of(pencil.indptr, pencil.indices,
                                                       pencil.values(-1.0 / area))
@@ -303,12 +314,13 @@ def sliced_eigenpairs(
             return float(cuts[i]), float(cuts[i + 1]), int(counts[i + 1] - counts[i])
 
         futures = [pool.submit(_solve_slice, pencil, root, guess, lambda: bounds(0), known,
-                               block, tol, seed)]
+                               block, tol, seed, halted)]
         cuts, counts = planned.result()
         log.debug("slicing: cuts %s, counts %s, %d threads, %.3f s", np.round(cuts, 4),
                   counts, threads, time.perf_counter() - t0)
         futures += [pool.submit(_solve_slice, pencil, root, bounds(i),
-                                lambda i=i: bounds(i), None, block, tol, seed + 7919 * i)
+                                lambda i=i: bounds(i), None, block, tol, seed + 7919 * i,
+                                halted)
                     for i in range(1, s) if counts[i + 1] > counts[i]]
         try:
             for future in futures:
@@ -321,6 +333,7 @@ def sliced_eigenpairs(
                 if progress is not None and len(values) < len(futures):
                     progress(np.concatenate(values), np.hstack(vectors))
         except BaseException:
+            halt.set()  # the running slices stop at their next block
             for future in futures:
                 future.cancel()
             raise

@@ -195,3 +195,27 @@ def test_slice_is_the_default_and_falls_back_to_block(monkeypatch):
     assert e.solver == "block"
     ref = solve_eigenbasis(ops, 30, "arpack")
     np.testing.assert_allclose(e.values[1:], ref.values[1:], rtol=1e-10)
+
+
+def test_stop_ends_the_solve_and_progress_errors_propagate(ops_b):
+    c, m = ops_b.restricted()
+    polls = []
+
+    def stop():
+        polls.append(1)
+        return len(polls) > 3
+
+    with pytest.raises(eigensolver.Cancelled):
+        slicing.sliced_eigenpairs(c, m, 80, True, slices=2, stop=stop)
+
+    class Enough(Exception):
+        pass
+
+    def progress(values, vectors):
+        raise Enough
+
+    with pytest.raises(Enough):
+        slicing.sliced_eigenpairs(c, m, 80, True, slices=3, progress=progress)
+    s = model_surface(PRESETS["A"], 40, 90.0, seed=1)
+    with pytest.raises(eigensolver.Cancelled):
+        solve_eigenbasis(assemble(s.vertices, s.faces), 50, "block", stop=lambda: True)
