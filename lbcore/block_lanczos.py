@@ -430,7 +430,10 @@ def interval_lanczos(
         if found > want:
             raise RuntimeError(f"{found} Ritz values in the interval, but the inertia counts "
                                f"{want}")
-        scale = max(np.abs(theta).max(), np.abs(kry.known_theta).max(initial=0.0))
+        # The round-off floor on the scale of the interval's edges, not of max |θ|: a
+        # shift near an eigenvalue makes max |θ| huge, and a floor on that scale would
+        # pass pairs far from the shift whose vectors are not yet accurate to 1e-10.
+        scale = np.abs(theta[mask]).min(initial=np.inf) if found else 0.0
         ok = kry.converged(theta[mask], res[mask], tol, scale)
         log.debug("interval Lanczos: basis %d, %d in the interval, %d/%d converged",
                   kry.size, found, int(ok.sum()), want)

@@ -33,6 +33,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 
 from . import mkl
@@ -212,6 +213,38 @@ def _solve_slice(pencil: _Pencil, root: np.ndarray, guess: tuple[float, float, i
     raise last
 
 
+def _mend_cuts(stiffness: sp.spmatrix, mass: np.ndarray, values: list[np.ndarray],
+               vectors: list[np.ndarray], width: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Join the slices' pairs, with a Rayleigh–Ritz step across every cut.
+
+    Within a slice the eigenvectors are orthonormal to round-off (one Krylov basis);
+    across slices only to ``residual / gap``, which for two nearly equal eigenvalues
+    on either side of a cut can exceed 1e-10. The ``width`` pairs on each side of a
+    cut span both eigenvectors well: solving ``C`` and ``B`` projected on them (2w ×
+    2w) makes them B-orthonormal exactly and leaves each pair as accurate or better.
+
+    Returns
+    -------
+    values : ndarray, shape (K,)
+        Ascending.
+    vectors : ndarray, shape (n, K)
+    """
+    lam = np.concatenate(values)
+    phi = np.hstack(vectors)
+    edges = np.cumsum([len(v) for v in values])[:-1]
+    for edge in edges:
+        idx = np.arange(max(0, edge - width), min(len(lam), edge + width))
+        v = phi[:, idx]
+        bv = mass[:, None] * v
+        cv = stiffness @ v
+        g = v.T @ bv
+        kk = v.T @ cv
+        theta, y = sla.eigh(0.5 * (kk + kk.T), 0.5 * (g + g.T))
+        lam[idx] = theta
+        phi[:, idx] = v @ y
+    return lam, phi
+
+
 def _workers(requested: int | None) -> int:
     if requested:
         return int(requested)
@@ -337,8 +370,8 @@ def sliced_eigenpairs(
             for future in futures:
                 future.cancel()
             raise
-    lam = np.concatenate(values)[:k]
-    phi = np.hstack(vectors)[:, :k]
+    lam, phi = _mend_cuts(stiffness, mass, values, vectors)
+    lam, phi = lam[:k], phi[:, :k]
     if n and phi.shape[1] != k:
         raise RuntimeError(f"slicing found {phi.shape[1]} of {k} eigenpairs")
     return lam, phi, SliceReport(cuts, counts, np.array(solves))
