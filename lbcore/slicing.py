@@ -169,7 +169,7 @@ Bounds = tuple[float, float, int]
 
 def _solve_slice(pencil: _Pencil, root: np.ndarray, guess: tuple[float, float, int],
                  bounds: Callable[[], Bounds], known: np.ndarray | None, block: int,
-                 tol: float, seed: int, stop: Callable[[], bool] | None
+                 tol: float, seed: int, stop: Callable[[], bool] | None, lowest: bool
                  ) -> tuple[np.ndarray, np.ndarray, int]:
     """One slice's eigenpairs: (λ ascending, φ (n, count), solves).
 
@@ -178,7 +178,10 @@ def _solve_slice(pencil: _Pencil, root: np.ndarray, guess: tuple[float, float, i
     """
     last: RuntimeError | None = None
     lo, hi, expected = guess
-    for attempt, where in enumerate((0.5, 0.4)):  # a shift on an eigenvalue: move it
+    # Slice 0 has no eigenvalue below it: its lower end converges fast whatever the
+    # shift, the top (next to slice 1's eigenvalues) slowly, so its shift sits above the
+    # middle (0.6: 7 % fewer solves than 0.5 at 20,081; 0.7 and 0.8 more again).
+    for attempt, where in enumerate((0.6, 0.45) if lowest else (0.5, 0.4)):  # moved: retry
         sigma = lo + where * (hi - lo)
         factor = pencil.factor(sigma)
 
@@ -347,13 +350,13 @@ def sliced_eigenpairs(
             return float(cuts[i]), float(cuts[i + 1]), int(counts[i + 1] - counts[i])
 
         futures = [pool.submit(_solve_slice, pencil, root, guess, lambda: bounds(0), known,
-                               block, tol, seed, halted)]
+                               block, tol, seed, halted, True)]
         cuts, counts = planned.result()
         log.debug("slicing: cuts %s, counts %s, %d threads, %.3f s", np.round(cuts, 4),
                   counts, threads, time.perf_counter() - t0)
         futures += [pool.submit(_solve_slice, pencil, root, bounds(i),
                                 lambda i=i: bounds(i), None, block, tol, seed + 7919 * i,
-                                halted)
+                                halted, False)
                     for i in range(1, s) if counts[i + 1] > counts[i]]
         try:
             for future in futures:
