@@ -31,10 +31,10 @@ import scipy.sparse.linalg as spla
 
 from . import mkl, slicing
 from .block_lanczos import Cancelled, block_lanczos
-from .operators import Operators
+from .operators import Operators, residuals
 
 __all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis", "CholeskyFactor",
-           "Cancelled"]
+           "Cancelled", "residuals"]
 
 log = logging.getLogger(__name__)
 
@@ -98,23 +98,6 @@ class CholeskyFactor:
         x = np.empty_like(b)
         self._solver.solve(b, x)
         return x
-
-
-def residuals(stiffness: sp.spmatrix, mass: np.ndarray, values: np.ndarray,
-              vectors: np.ndarray) -> np.ndarray:
-    """Relative residual of each pair, shape (k,).
-
-    ``‖Cφ − λBφ‖ / (|λ|‖Bφ‖ + ‖Cφ‖)``; for a null mode (λ ≈ 0, where both terms of
-    the denominator are round-off) the denominator is floored at
-    ``√ε · ‖C‖₁ ‖φ‖``, which turns the ratio into a backward error.
-    """
-    cphi = stiffness @ vectors
-    bphi = mass[:, None] * vectors
-    num = np.linalg.norm(cphi - bphi * values[None, :], axis=0)
-    den = np.abs(values) * np.linalg.norm(bphi, axis=0) + np.linalg.norm(cphi, axis=0)
-    norm_c = abs(stiffness).sum(axis=0).max()
-    floor = np.sqrt(np.finfo(float).eps) * norm_c * np.linalg.norm(vectors, axis=0)
-    return num / np.maximum(den, floor)
 
 
 def _arpack(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -220,8 +203,9 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
     elif solver in ("slice", "block"):
         partial = None
         if progress is not None:
-            def partial(vals: np.ndarray, vecs: np.ndarray) -> None:
-                progress(_finish(ops, c, m, vals, vecs, f"{solver} (partial)"))
+            def partial(vals: np.ndarray, vecs: np.ndarray, res: np.ndarray | None = None
+                        ) -> None:
+                progress(_finish(ops, c, m, vals, vecs, f"{solver} (partial)", res))
 
         neumann = ops.boundary == "neumann"
         if solver == "slice":
@@ -229,6 +213,7 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
                 vals, vecs, report = slicing.sliced_eigenpairs(c, m, int(k), neumann, seed=seed,
                                                                progress=partial, stop=stop)
                 log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
+                return _finish(ops, c, m, vals, vecs, used, report.residuals)
             except (RuntimeError, mkl.MKLUnavailable) as exc:
                 log.warning("spectrum slicing failed (%s); block Lanczos instead", exc)
                 used = "block"
@@ -240,16 +225,25 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
 
 
 def _finish(ops: Operators, c: sp.csc_matrix, m: np.ndarray, vals: np.ndarray,
-            vecs: np.ndarray, used: str) -> Eigenbasis:
-    """Sort, fix φ0's sign, measure residuals, put back the Dirichlet rim."""
-    order = np.argsort(vals)
-    vals, vecs = vals[order], vecs[:, order]
+            vecs: np.ndarray, used: str, res: np.ndarray | None = None) -> Eigenbasis:
+    """Sort, fix φ0's sign, measure residuals, put back the Dirichlet rim.
+
+    ``vecs`` is the solver's own array and is changed in place where possible (a
+    basis is 108 MB at 45,225 × 300: every copy costs ~30 ms); ``res``, if the
+    solver measured the residuals already, in the order of ``vals``.
+    """
+    order = np.argsort(vals, kind="stable")
+    if np.any(order != np.arange(len(order))):
+        vals, vecs = vals[order], vecs[:, order]
+        res = None if res is None else res[order]
     # φ0 (and any eigenvector with a clearly non-zero B-weighted sum) is given a
     # positive sum; other signs are the solver's, and nothing downstream uses them.
     s = m @ vecs
-    flip = np.where(np.abs(s) > 1e-8 * np.sqrt(m.sum()), np.sign(s), 1.0)
-    vecs = vecs * flip
-    res = residuals(c, m, vals, vecs)
+    flip = np.flatnonzero((np.abs(s) > 1e-8 * np.sqrt(m.sum())) & (s < 0))
+    if len(flip):
+        vecs[:, flip] *= -1.0
+    if res is None:
+        res = residuals(c, m, vals, vecs)
     if len(ops.free) != len(ops.mass):
         full = np.zeros((len(ops.mass), vecs.shape[1]))
         full[ops.free] = vecs

@@ -22,7 +22,7 @@ import scipy.sparse as sp
 
 from .mesh import boundary_vertices
 
-__all__ = ["Operators", "assemble", "BOUNDARY_CONDITIONS"]
+__all__ = ["Operators", "assemble", "residuals", "BOUNDARY_CONDITIONS"]
 
 BOUNDARY_CONDITIONS = ("neumann", "dirichlet")
 
@@ -100,3 +100,20 @@ def assemble(vertices: np.ndarray, faces: np.ndarray, boundary: str = "neumann")
     else:
         free = np.setdiff1d(np.arange(len(v)), boundary_vertices(f))
     return Operators(c, m, free, boundary)
+
+
+def residuals(stiffness: sp.spmatrix, mass: np.ndarray, values: np.ndarray,
+              vectors: np.ndarray) -> np.ndarray:
+    """Relative residual of each pair, shape (k,).
+
+    ``‖Cφ − λBφ‖ / (|λ|‖Bφ‖ + ‖Cφ‖)``; for a null mode (λ ≈ 0, where both terms of
+    the denominator are round-off) the denominator is floored at
+    ``√ε · ‖C‖₁ ‖φ‖``, which turns the ratio into a backward error.
+    """
+    cphi = stiffness @ vectors
+    bphi = mass[:, None] * vectors
+    num = np.linalg.norm(cphi - bphi * values[None, :], axis=0)
+    den = np.abs(values) * np.linalg.norm(bphi, axis=0) + np.linalg.norm(cphi, axis=0)
+    norm_c = abs(stiffness).sum(axis=0).max()
+    floor = np.sqrt(np.finfo(float).eps) * norm_c * np.linalg.norm(vectors, axis=0)
+    return num / np.maximum(den, floor)

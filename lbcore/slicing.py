@@ -38,6 +38,7 @@ import scipy.sparse as sp
 
 from . import mkl
 from .block_lanczos import Products, interval_lanczos
+from .operators import residuals
 
 __all__ = ["PAIRS_PER_SLICE", "SliceReport", "available", "default_slices",
            "sliced_eigenpairs"]
@@ -65,11 +66,15 @@ class SliceReport:
         Eigenvalues below each cut (inertia).
     solves : ndarray, shape (s,)
         Linear solves (Krylov vectors) each slice needed.
+    residuals : ndarray, shape (k,)
+        :func:`lbcore.operators.residuals` of the pairs returned (each slice
+        measures its own, on its own thread).
     """
 
     cuts: np.ndarray
     counts: np.ndarray
     solves: np.ndarray
+    residuals: np.ndarray
 
 
 class _Pencil:
@@ -167,11 +172,12 @@ Bounds = tuple[float, float, int]
 """A slice: ``(lo, hi, count)``, the eigenvalues ``lo ≤ λ < hi`` and how many."""
 
 
-def _solve_slice(pencil: _Pencil, root: np.ndarray, guess: tuple[float, float, int],
+def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
+                 root: np.ndarray, guess: tuple[float, float, int],
                  bounds: Callable[[], Bounds], known: np.ndarray | None, block: int,
                  tol: float, seed: int, stop: Callable[[], bool] | None, lowest: bool
-                 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """One slice's eigenpairs: (λ ascending, φ (n, count), solves).
+                 ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+    """One slice's eigenpairs: (λ ascending, φ (n, count), solves, residuals).
 
     ``guess`` places the shift and plans the basis; ``bounds`` (which may block until
     the inertia counts are done) says what the slice must find.
@@ -211,13 +217,15 @@ def _solve_slice(pencil: _Pencil, root: np.ndarray, guess: tuple[float, float, i
             continue
         lam = sigma + 1.0 / theta
         order = np.argsort(lam)
-        return lam[order], y[:, order] / root, solves
+        lam, phi = lam[order], y[:, order] / root
+        return lam, phi, solves, residuals(stiffness, mass, lam, phi)
     assert last is not None
     raise last
 
 
 def _mend_cuts(stiffness: sp.spmatrix, mass: np.ndarray, values: list[np.ndarray],
-               vectors: list[np.ndarray], width: int = 8) -> tuple[np.ndarray, np.ndarray]:
+               vectors: list[np.ndarray], measured: list[np.ndarray], width: int = 8
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Join the slices' pairs, with a Rayleigh–Ritz step across every cut.
 
     Within a slice the eigenvectors are orthonormal to round-off (one Krylov basis);
@@ -231,9 +239,12 @@ def _mend_cuts(stiffness: sp.spmatrix, mass: np.ndarray, values: list[np.ndarray
     values : ndarray, shape (K,)
         Ascending.
     vectors : ndarray, shape (n, K)
+    residuals : ndarray, shape (K,)
+        ``measured`` joined, measured again where the step changed a pair.
     """
     lam = np.concatenate(values)
     phi = np.hstack(vectors)
+    res = np.concatenate(measured)
     edges = np.cumsum([len(v) for v in values])[:-1]
     for edge in edges:
         idx = np.arange(max(0, edge - width), min(len(lam), edge + width))
@@ -245,7 +256,8 @@ def _mend_cuts(stiffness: sp.spmatrix, mass: np.ndarray, values: list[np.ndarray
         theta, y = sla.eigh(0.5 * (kk + kk.T), 0.5 * (g + g.T))
         lam[idx] = theta
         phi[:, idx] = v @ y
-    return lam, phi
+        res[idx] = residuals(stiffness, mass, lam[idx], phi[:, idx])
+    return lam, phi, res
 
 
 def _workers(requested: int | None) -> int:
@@ -294,8 +306,9 @@ def sliced_eigenpairs(
     workers : int, optional
         Threads (default: the cores this process may use).
     progress : callable, optional
-        ``progress(values, vectors)`` with the pairs of the lowest slices as soon
-        as they are done, in order (called on the calling thread).
+        ``progress(values, vectors, residuals)`` with the pairs of the lowest
+        slices as soon as they are done, in order (called on the calling thread;
+        not when the slices after them are done as well).
     stop : callable, optional
         Polled by every slice before each block; True ends the solve with
         :class:`lbcore.block_lanczos.Cancelled` (the slices stop within a block).
@@ -329,7 +342,7 @@ def sliced_eigenpairs(
     # inertias (its count is needed only at its first convergence check).
     first = _weyl(int(k), area) * _fractions(s)[0]
     guess = (-1.0 / area, first, int(k * _fractions(s)[0]))
-    values, vectors, solves = [], [], []
+    values, vectors, solves, measured = [], [], [], []
     halt = threading.Event()
 
     def halted() -> bool:
@@ -349,32 +362,37 @@ def sliced_eigenpairs(
             cuts, counts = planned.result()
             return float(cuts[i]), float(cuts[i + 1]), int(counts[i + 1] - counts[i])
 
-        futures = [pool.submit(_solve_slice, pencil, root, guess, lambda: bounds(0), known,
+        futures = [pool.submit(_solve_slice, pencil, stiffness, mass, root, guess,
+                               lambda: bounds(0), known,
                                block, tol, seed, halted, True)]
         cuts, counts = planned.result()
         log.debug("slicing: cuts %s, counts %s, %d threads, %.3f s", np.round(cuts, 4),
                   counts, threads, time.perf_counter() - t0)
-        futures += [pool.submit(_solve_slice, pencil, root, bounds(i),
+        futures += [pool.submit(_solve_slice, pencil, stiffness, mass, root, bounds(i),
                                 lambda i=i: bounds(i), None, block, tol, seed + 7919 * i,
                                 halted, False)
                     for i in range(1, s) if counts[i + 1] > counts[i]]
         try:
             for future in futures:
-                lam, phi, used = future.result()
+                lam, phi, used, res = future.result()
                 log.debug("slicing: slice %d done at %.3f s (%d solves)", len(values),
                           time.perf_counter() - t0, used)
                 values.append(lam)
                 vectors.append(phi)
                 solves.append(used)
-                if progress is not None and len(values) < len(futures):
-                    progress(np.concatenate(values), np.hstack(vectors))
+                measured.append(res)
+                rest = futures[len(values):]
+                # No partial result when the rest is done too (it would only be late).
+                if progress is not None and rest and not all(f.done() for f in rest):
+                    progress(np.concatenate(values), np.hstack(vectors),
+                             np.concatenate(measured))
         except BaseException:
             halt.set()  # the running slices stop at their next block
             for future in futures:
                 future.cancel()
             raise
-    lam, phi = _mend_cuts(stiffness, mass, values, vectors)
-    lam, phi = lam[:k], phi[:, :k]
+    lam, phi, res = _mend_cuts(stiffness, mass, values, vectors, measured)
+    lam, phi, res = lam[:k], phi[:, :k], res[:k]
     if n and phi.shape[1] != k:
         raise RuntimeError(f"slicing found {phi.shape[1]} of {k} eigenpairs")
-    return lam, phi, SliceReport(cuts, counts, np.array(solves))
+    return lam, phi, SliceReport(cuts, counts, np.array(solves), res)

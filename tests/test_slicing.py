@@ -130,14 +130,16 @@ def test_dirichlet_slices():
 def test_progress_reports_the_lowest_slices_in_order(ops_b):
     c, m = ops_b.restricted()
     seen = []
-    vals, vecs, _ = slicing.sliced_eigenpairs(c, m, 80, True, slices=4,
-                                              progress=lambda v, x: seen.append((v, x)))
-    assert len(seen) == 3
-    sizes = [len(v) for v, _ in seen]
+    vals, vecs, report = slicing.sliced_eigenpairs(c, m, 80, True, slices=4, workers=1,
+                                                   progress=lambda *a: seen.append(a))
+    assert len(seen) == 3  # one thread: each slice ends before the next starts
+    sizes = [len(v) for v, _, _ in seen]
     assert sizes == sorted(sizes) and sizes[0] >= 10
-    for v, x in seen:
+    for v, x, r in seen:
         np.testing.assert_allclose(v, vals[:len(v)], rtol=1e-12)
         np.testing.assert_allclose(np.abs(x), np.abs(vecs[:, :len(v)]), atol=1e-8)
+        np.testing.assert_allclose(r, residuals(c, m, v, x), rtol=1e-6)
+    np.testing.assert_allclose(report.residuals, residuals(c, m, vals, vecs), rtol=1e-6)
 
 
 def test_a_wrong_count_is_caught_not_returned(ops_b, spectrum_b):
@@ -211,11 +213,11 @@ def test_stop_ends_the_solve_and_progress_errors_propagate(ops_b):
     class Enough(Exception):
         pass
 
-    def progress(values, vectors):
+    def progress(values, vectors, res):
         raise Enough
 
     with pytest.raises(Enough):
-        slicing.sliced_eigenpairs(c, m, 80, True, slices=3, progress=progress)
+        slicing.sliced_eigenpairs(c, m, 80, True, slices=3, workers=1, progress=progress)
     s = model_surface(PRESETS["A"], 40, 90.0, seed=1)
     with pytest.raises(eigensolver.Cancelled):
         solve_eigenbasis(assemble(s.vertices, s.faces), 50, "block", stop=lambda: True)
