@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from lbcore import mkl
 from lbcore.eigensolver import solve_eigenbasis
 from lbcore.mesh import disk_mesh
 from lbcore.model import PRESETS
@@ -84,13 +85,17 @@ def test_k_out_of_range(ops_a):
         solve_eigenbasis(ops, 5, "lobpcg-magic")
 
 
-@pytest.mark.parametrize("grid, k", [(24, 60), (40, 120)])
-def test_block_lanczos_agrees_with_arpack(grid, k):
+@pytest.mark.parametrize("solver", [
+    "block",
+    pytest.param("slice", marks=pytest.mark.skipif(not mkl.available(), reason="no MKL")),
+])
+@pytest.mark.parametrize("grid, k", [(24, 60), (40, 150)])
+def test_fast_solvers_agree_with_arpack(grid, k, solver):
     s = model_surface(PRESETS["A"], grid, 90.0, seed=1)
     ops = assemble(s.vertices, s.faces)
-    fast = solve_eigenbasis(ops, k, "block", seed=3)
+    fast = solve_eigenbasis(ops, k, solver, seed=3)
     ref = solve_eigenbasis(ops, k, "arpack")
-    assert fast.solver == "block"
+    assert fast.solver == solver
     np.testing.assert_allclose(fast.values[1:], ref.values[1:], rtol=1e-10)
     gram = fast.vectors.T @ (ops.mass[:, None] * fast.vectors)
     np.testing.assert_allclose(gram, np.eye(k), atol=1e-10)

@@ -171,19 +171,6 @@ def test_a_wrong_count_is_caught_not_returned(ops_b, spectrum_b):
         interval_lanczos(apply, len(m), (inside, true - 1))
 
 
-@pytest.mark.parametrize("grid, k", [(24, 60), (40, 150)])
-def test_slice_solver_agrees_with_arpack(grid, k):
-    s = model_surface(PRESETS["A"], grid, 90.0, seed=1)
-    ops = assemble(s.vertices, s.faces)
-    fast = solve_eigenbasis(ops, k, "slice", seed=3)
-    ref = solve_eigenbasis(ops, k, "arpack")
-    assert fast.solver == "slice"
-    np.testing.assert_allclose(fast.values[1:], ref.values[1:], rtol=1e-10)
-    gram = fast.vectors.T @ (ops.mass[:, None] * fast.vectors)
-    np.testing.assert_allclose(gram, np.eye(k), atol=1e-10)
-    assert fast.max_residual <= 1e-6
-
-
 def test_slice_is_the_default_and_falls_back_to_block(monkeypatch):
     assert eigensolver.DEFAULT_SOLVER == "slice"
     s = model_surface(PRESETS["A"], 40, 90.0, seed=1)
