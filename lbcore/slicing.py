@@ -24,10 +24,12 @@ default ``tol``).
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -138,22 +140,42 @@ def _weyl(k: int, area: float) -> float:
     return 4.0 * np.pi * k / area
 
 
-def _cuts(pencil: _Pencil, k: int, area: float, slices: int, first: float
-          ) -> tuple[np.ndarray, np.ndarray]:
+def _next_top(k: int, area: float, top: float, counted: int, target: float,
+              model: bool) -> float:
+    """A better top cut from the count ``counted`` below ``top``.
+
+    With ``model``, Weyl's law with a boundary term, ``N(λ) ≈ area·λ/4π + b·√λ``,
+    its ``b`` fitted to the count (it is the boundary's length over 4π, + for
+    Neumann, − for Dirichlet); otherwise (or if that fails) a plain proportion.
+    """
+    if model:
+        a = area / (4.0 * np.pi)
+        b = (counted - a * top) / np.sqrt(top)
+        disc = b * b + 4.0 * a * target
+        if disc > 0:
+            root = (-b + np.sqrt(disc)) / (2.0 * a)
+            if root > 0:
+                return float(root * root)
+    return top * target / max(counted, 0.5 * k)
+
+
+def _cuts(pencil: _Pencil, k: int, area: float, slices: int, first: float,
+          top: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Slice boundaries and the eigenvalue counts below them; the last count is ≥ k.
 
     ``first`` is the first inner cut (chosen before, so that slice 0 can start
-    while this runs); the top cut is searched for, the others follow it.
+    while this runs); the top cut is searched for (from ``top`` if given, say the
+    last solve's on this mesh, else from Weyl's law), the others follow it.
     """
-    upper = _weyl(k, area)
-    spacing = upper / k
+    upper = top or _weyl(k, area)
+    spacing = _weyl(k, area) / k
     factor = pencil.factor(upper)
     counted = factor.negative
     slack = max(2, k // 50)
-    for _ in range(30):
+    for step in range(30):
         if k <= counted <= k + slack and factor.perturbed == 0:
             break
-        upper *= (k + 0.5 * slack) / max(counted, 0.5 * k)
+        upper = _next_top(k, area, upper, counted, k + 0.5 * slack, model=step < 3)
         upper, counted = _count(pencil, factor, upper, spacing)
     else:
         raise RuntimeError(f"no cut found with {k} to {k + slack} eigenvalues below it")
@@ -166,6 +188,45 @@ def _cuts(pencil: _Pencil, k: int, area: float, slices: int, first: float
                                     spacing)
     counts[slices] = counted
     return cuts, counts
+
+
+class _Memory:
+    """What a solve learnt about a mesh, for the next solve on the same mesh.
+
+    The viewer solves again on the same mesh at every slider move: its METIS
+    ordering depends only on the sparsity pattern, and last time's cuts are good
+    first guesses (one factorisation confirms the top cut instead of three or four).
+    Keyed by a digest of the pattern; the last few meshes.
+    """
+
+    def __init__(self, size: int = 4) -> None:
+        self._lock = threading.Lock()
+        self._size = size
+        self._items: OrderedDict[bytes, dict] = OrderedDict()
+
+    @staticmethod
+    def key(pencil: _Pencil) -> bytes:
+        h = hashlib.blake2b(digest_size=16)
+        h.update(np.ascontiguousarray(pencil.indptr).tobytes())
+        h.update(np.ascontiguousarray(pencil.indices).tobytes())
+        return h.digest()
+
+    def get(self, key: bytes) -> dict:
+        with self._lock:
+            item = self._items.get(key)
+            if item is not None:
+                self._items.move_to_end(key)
+            return dict(item) if item else {}
+
+    def put(self, key: bytes, values: dict) -> None:
+        with self._lock:
+            self._items.setdefault(key, {}).update(values)
+            self._items.move_to_end(key)
+            while len(self._items) > self._size:
+                self._items.popitem(last=False)
+
+
+_memory = _Memory()
 
 
 Bounds = tuple[float, float, int]
@@ -338,9 +399,12 @@ def sliced_eigenpairs(
     s = int(slices or default_slices(int(k), threads))
     threads = max(1, min(threads, s))
     known = root / np.sqrt(area) if neumann else None
-    # Slice 0 starts at once on a cut from Weyl's law while another thread counts the
-    # inertias (its count is needed only at its first convergence check).
-    first = _weyl(int(k), area) * _fractions(s)[0]
+    key = _Memory.key(pencil)
+    known_mesh = _memory.get(key)
+    seen = known_mesh.get(("cuts", int(k), s))
+    # Slice 0 starts at once on a cut from Weyl's law (or last time's, same mesh) while
+    # another thread counts the inertias (its count is needed only at its first check).
+    first = seen[0] if seen else _weyl(int(k), area) * _fractions(s)[0]
     guess = (-1.0 / area, first, int(k * _fractions(s)[0]))
     values, vectors, solves, measured = [], [], [], []
     halt = threading.Event()
@@ -348,13 +412,17 @@ def sliced_eigenpairs(
     def halted() -> bool:
         return halt.is_set() or (stop is not None and stop())
 
-    # METIS once, here, not in every thread.
-    pencil.ordering = mkl.SymmetricFactor.ordering_of(pencil.indptr, pencil.indices,
-                                                      pencil.values(-1.0 / area))
+    # METIS once, here, not in every thread (and not again for the same mesh).
+    pencil.ordering = known_mesh.get("ordering")
+    if pencil.ordering is None:
+        pencil.ordering = mkl.SymmetricFactor.ordering_of(pencil.indptr, pencil.indices,
+                                                          pencil.values(-1.0 / area))
+        _memory.put(key, {"ordering": pencil.ordering})
     # One BLAS thread per slice thread: each core runs one slice.
     with threadpool_limits(1 if threads > 1 else None, user_api="blas"), \
             ThreadPoolExecutor(threads, thread_name_prefix="lbcore-slice") as pool:
-        planned = pool.submit(_cuts, pencil, int(k), area, s, first)
+        planned = pool.submit(_cuts, pencil, int(k), area, s, first,
+                              seen[1] if seen else None)
         if threads == 1:
             planned.result()
 
@@ -366,6 +434,7 @@ def sliced_eigenpairs(
                                lambda: bounds(0), known,
                                block, tol, seed, halted, True)]
         cuts, counts = planned.result()
+        _memory.put(key, {("cuts", int(k), s): (float(cuts[1]), float(cuts[-1]))})
         log.debug("slicing: cuts %s, counts %s, %d threads, %.3f s", np.round(cuts, 4),
                   counts, threads, time.perf_counter() - t0)
         futures += [pool.submit(_solve_slice, pencil, stiffness, mass, root, bounds(i),

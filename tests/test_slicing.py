@@ -208,3 +208,34 @@ def test_stop_ends_the_solve_and_progress_errors_propagate(ops_b):
     s = model_surface(PRESETS["A"], 40, 90.0, seed=1)
     with pytest.raises(eigensolver.Cancelled):
         solve_eigenbasis(assemble(s.vertices, s.faces), 50, "block", stop=lambda: True)
+
+
+def test_a_second_solve_on_the_same_mesh_reuses_what_it_can_and_is_as_exact():
+    from dataclasses import replace
+
+    answers = []
+    for h0 in (0.2, 0.35):  # a slider move: same mesh, new geometry
+        s = model_surface(replace(PRESETS["A"], h0=h0), 24, 90.0, seed=2)
+        ops = assemble(s.vertices, s.faces)
+        c, m = ops.restricted()
+        vals, vecs, report = slicing.sliced_eigenpairs(c, m, 70, True, slices=2)
+        ref = _dense(ops, 70)
+        np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-10)
+        np.testing.assert_allclose(vecs.T @ (m[:, None] * vecs), np.eye(70), atol=1e-10)
+        dense_all = _dense(ops)
+        assert list(report.counts) == [int(np.count_nonzero(dense_all < t)) for t in report.cuts]
+        answers.append(vals)
+        memory = slicing._memory.get(slicing._Memory.key(slicing._Pencil(c, m)))
+        assert memory["ordering"].shape == (len(m),) and ("cuts", 70, 2) in memory
+    assert np.abs(answers[0] - answers[1]).max() > 1e-6  # the geometry did change
+
+
+def test_the_top_cut_model_lands_near_the_count():
+    # N(λ) = aλ + b√λ exactly: one step from any count lands on the target.
+    area, b = 80.0, 3.0
+    a = area / (4 * np.pi)
+    count = lambda lam: a * lam + b * np.sqrt(lam)  # noqa: E731
+    for top in (5.0, 40.0, 90.0):
+        new = slicing._next_top(300, area, top, count(top), 303.0, model=True)
+        assert count(new) == pytest.approx(303.0, rel=1e-12)
+    assert slicing._next_top(300, area, 40.0, 150, 303.0, model=False) == pytest.approx(80.8)
