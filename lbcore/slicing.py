@@ -4,9 +4,10 @@ The band ``[0, λ_k]`` is cut into slices of about :data:`PAIRS_PER_SLICE`
 eigenvalues, as many as there are cores or a multiple. An ``LDLᵀ`` of ``C − tB``
 at every cut ``t`` (PARDISO, :mod:`lbcore.mkl`) counts the eigenvalues below it
 (Sylvester's law of inertia), so each slice knows exactly how many eigenvalues it
-holds; slice 0 starts on a cut from Weyl's law while the counts are being made. Each slice is then
-solved on its own, in a thread of its own (one per core), by block Lanczos in
-shift-invert mode about its midpoint (:func:`lbcore.block_lanczos.interval_lanczos`):
+holds; slice 0 starts on a cut from Weyl's law while the counts are being made.
+Each slice is then solved on its own, in a thread of its own (one per core), by
+block Lanczos in shift-invert mode about a point inside it
+(:func:`lbcore.block_lanczos.interval_lanczos`):
 ``T = B^{1/2} (C − σB)⁻¹ B^{1/2}``, ``θ = 1 / (λ − σ)``; the slice is done when
 as many converged Ritz values lie in it as the inertia counted, and interlacing
 guarantees that they are all of its eigenvalues — none missed, none twice.
