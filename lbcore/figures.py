@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import slicing
 from .accuracy import DEFAULT_METHODS, measure
 from .analysis import FIELDS, Settings, analyze, build_surface
 from .curvature import estimate_curvature
@@ -101,6 +102,11 @@ class Progress:
                 print(f"{self.label}: {self.done}/{self.total}", file=self.stream, flush=True)
 
 
+def _share_cores(jobs: int) -> None:
+    """In each of ``jobs`` worker processes: the eigensolver's threads, a share of the cores."""
+    slicing.default_workers = max(1, slicing.cores() // jobs)
+
+
 def _map(fn: Callable, items: Sequence, jobs: int, progress: Progress) -> list:
     """``[fn(x) for x in items]``, in ``jobs`` processes, in order, counting progress."""
     if jobs <= 1 or len(items) <= 1:
@@ -109,7 +115,7 @@ def _map(fn: Callable, items: Sequence, jobs: int, progress: Progress) -> list:
             out.append(fn(item))
             progress.step()
         return out
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, initializer=_share_cores, initargs=(jobs,)) as pool:
         futures = [pool.submit(fn, item) for item in items]
         out = []
         for fut in futures:

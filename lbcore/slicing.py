@@ -43,8 +43,8 @@ from . import mkl
 from .block_lanczos import Products, interval_lanczos
 from .operators import residuals
 
-__all__ = ["PAIRS_PER_SLICE", "SliceReport", "available", "default_slices",
-           "sliced_eigenpairs"]
+__all__ = ["PAIRS_PER_SLICE", "SliceReport", "available", "cores", "default_slices",
+           "default_workers", "sliced_eigenpairs"]
 
 log = logging.getLogger(__name__)
 
@@ -322,13 +322,21 @@ def _mend_cuts(stiffness: sp.spmatrix, mass: np.ndarray, values: list[np.ndarray
     return lam, phi, res
 
 
-def _workers(requested: int | None) -> int:
-    if requested:
-        return int(requested)
+def cores() -> int:
+    """The cores this process may use."""
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         return os.cpu_count() or 1
+
+
+#: Threads a solve uses when not told (None: :func:`cores`). Processes that share the
+#: cores among themselves (``lbcore.figures`` with ``jobs`` > 1) set their share here.
+default_workers: int | None = None
+
+
+def _workers(requested: int | None) -> int:
+    return max(1, int(requested or default_workers or cores()))
 
 
 def sliced_eigenpairs(
@@ -366,7 +374,7 @@ def sliced_eigenpairs(
     tol : float
         Convergence tolerance on ``‖T y − θ y‖ / |θ|``.
     workers : int, optional
-        Threads (default: the cores this process may use).
+        Threads (default :data:`default_workers`, else the cores this process may use).
     progress : callable, optional
         ``progress(values, vectors, residuals)`` with the pairs of the lowest
         slices as soon as they are done, in order (called on the calling thread;

@@ -239,3 +239,15 @@ def test_the_top_cut_model_lands_near_the_count():
         new = slicing._next_top(300, area, top, count(top), 303.0, model=True)
         assert count(new) == pytest.approx(303.0, rel=1e-12)
     assert slicing._next_top(300, area, 40.0, 150, 303.0, model=False) == pytest.approx(80.8)
+
+
+def test_figure_workers_share_the_cores(monkeypatch):
+    from lbcore import figures
+
+    monkeypatch.setattr(slicing, "default_workers", None)
+    monkeypatch.setattr(slicing, "cores", lambda: 8)
+    assert slicing._workers(None) == 8 and slicing._workers(3) == 3
+    figures._share_cores(3)  # what each of 3 figure processes runs first
+    assert slicing.default_workers == 2 and slicing._workers(None) == 2
+    figures._share_cores(20)
+    assert slicing._workers(None) == 1
