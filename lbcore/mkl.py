@@ -240,6 +240,10 @@ class SymmetricFactor:
         else:
             iparm[4] = 1  # use ours
             self._perm = np.ascontiguousarray(ordering, dtype=np.int32).copy()
+            # PARDISO reads n entries whatever it is given: check before it does.
+            if self._perm.shape != (self.n,) or not np.array_equal(np.sort(self._perm),
+                                                                   np.arange(self.n)):
+                raise ValueError(f"ordering must be a permutation of 0..{self.n - 1}")
         self._iparm = iparm
         self._alive = False
         self._call(phase)

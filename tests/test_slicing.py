@@ -66,10 +66,17 @@ def _upper(a):
     return u.indptr, u.indices, u.data
 
 
-def test_factor_rejects_a_missing_diagonal():
+def test_factor_rejects_a_missing_diagonal_or_a_wrong_ordering():
     a = sp.csr_matrix(np.array([[0.0, 1.0], [1.0, 2.0]]))
     with pytest.raises(ValueError, match="diagonal"):
         mkl.SymmetricFactor(a)
+    b = sp.csr_matrix(np.array([[2.0, 1.0, 0.0], [1.0, 2.0, 1.0], [0.0, 1.0, 2.0]]))
+    for wrong in ([0, 1], [0, 0, 1], [0, 1, 3]):
+        with pytest.raises(ValueError, match="permutation"):
+            mkl.SymmetricFactor(b, ordering=np.array(wrong))
+    f = mkl.SymmetricFactor(b, ordering=np.array([2, 0, 1]))
+    np.testing.assert_allclose(b @ f.solve(np.ones(3)), 1.0, atol=1e-14)
+    assert (f.negative, f.positive) == (0, 3)
 
 
 def test_mkl_products_match_numpy():
