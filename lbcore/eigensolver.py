@@ -29,7 +29,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from . import mkl, slicing
+from . import slicing
 from .block_lanczos import Cancelled, block_lanczos
 from .operators import Operators, residuals
 
@@ -214,7 +214,7 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
                                                                progress=partial, stop=stop)
                 log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
                 return _finish(ops, c, m, vals, vecs, used, report.residuals)
-            except (RuntimeError, mkl.MKLUnavailable) as exc:
+            except RuntimeError as exc:  # MKLUnavailable included
                 log.warning("spectrum slicing failed (%s); block Lanczos instead", exc)
                 used = "block"
         if used == "block":

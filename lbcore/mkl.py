@@ -29,7 +29,8 @@ from ctypes.util import find_library
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["MKLUnavailable", "available", "SymmetricFactor", "at_b", "sub_a_h", "a_s"]
+__all__ = ["MKLUnavailable", "available", "SymmetricFactor", "upper_csr", "at_b", "sub_a_h",
+           "a_s"]
 
 log = logging.getLogger(__name__)
 
@@ -144,6 +145,17 @@ def a_s(a: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 # --- PARDISO ------------------------------------------------------------------------
 
+def upper_csr(matrix: sp.spmatrix) -> sp.csr_matrix:
+    """The upper triangle of a sparse matrix, diagonal included, as PARDISO reads it.
+
+    CSR, duplicates summed, column indices sorted within each row.
+    """
+    upper = sp.triu(sp.csr_matrix(matrix), format="csr")
+    upper.sum_duplicates()
+    upper.sort_indices()
+    return upper
+
+
 class SymmetricFactor:
     """``LDLᵀ`` of a real symmetric (possibly indefinite) sparse matrix, by PARDISO.
 
@@ -175,9 +187,7 @@ class SymmetricFactor:
     _MTYPE = -2  # real symmetric indefinite
 
     def __init__(self, matrix: sp.spmatrix, ordering: np.ndarray | None = None) -> None:
-        upper = sp.triu(sp.csr_matrix(matrix), format="csr")
-        upper.sum_duplicates()
-        upper.sort_indices()
+        upper = upper_csr(matrix)
         self._setup(upper.indptr, upper.indices, upper.data, ordering)
 
     @classmethod
@@ -231,7 +241,6 @@ class SymmetricFactor:
         iparm[9] = 8  # perturb pivots below 1e-8 ‖A‖
         iparm[10] = 0  # no scaling
         iparm[12] = 0  # no weighted matching (symmetric pivoting only)
-        iparm[17] = -1  # report the factor's non-zeros
         iparm[20] = 1  # Bunch–Kaufman 1×1 and 2×2 pivots
         iparm[34] = 1  # zero-based indices
         if ordering is None:
@@ -256,9 +265,7 @@ class SymmetricFactor:
 
     def refactor(self, matrix: sp.spmatrix) -> None:
         """Factorise a matrix with the same sparsity pattern (analysis reused)."""
-        upper = sp.triu(sp.csr_matrix(matrix), format="csr")
-        upper.sum_duplicates()
-        upper.sort_indices()
+        upper = upper_csr(matrix)
         if upper.nnz != len(self._data) or not np.array_equal(upper.indices, self._indices):
             raise ValueError("refactor needs the sparsity pattern of the first matrix")
         self.refactor_upper(upper.data)
@@ -302,11 +309,6 @@ class SymmetricFactor:
     def perturbed(self) -> int:
         """Pivots perturbed in the factorisation (0 unless the matrix is near singular)."""
         return int(self._iparm[13])
-
-    @property
-    def factor_nonzeros(self) -> int:
-        """Non-zeros of the factor ``L``."""
-        return int(self._iparm[17])
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve for one (n,) or many (n, r) right-hand sides; same shape back."""

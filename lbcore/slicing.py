@@ -84,9 +84,7 @@ class _Pencil:
     """``C − tB`` for any ``t``, as the values of one fixed upper-triangular pattern."""
 
     def __init__(self, stiffness: sp.spmatrix, mass: np.ndarray) -> None:
-        upper = sp.triu(sp.csr_matrix(stiffness), format="csr")
-        upper.sum_duplicates()
-        upper.sort_indices()
+        upper = mkl.upper_csr(stiffness)
         n = upper.shape[0]
         starts = upper.indptr[:-1]
         if np.any(np.diff(upper.indptr) == 0) or np.any(upper.indices[starts] != np.arange(n)):

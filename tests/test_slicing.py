@@ -61,8 +61,7 @@ def test_indefinite_solves_are_accurate(ops_b):
 
 
 def _upper(a):
-    u = sp.triu(a, format="csr")
-    u.sort_indices()
+    u = mkl.upper_csr(a)
     return u.indptr, u.indices, u.data
 
 
