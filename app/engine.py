@@ -110,9 +110,13 @@ class Projections:
 def projections(surface, curvature, mass: np.ndarray, vectors: np.ndarray,
                 k: int) -> Projections:
     """The :class:`Projections` of ``vectors`` (shape (n, K)) for the window's ``k``."""
-    coords = project(vectors, mass, surface.vertices)
-    coefficients = {name: project(vectors, mass, field_values(surface, curvature, name))
-                    for name in FIELD_NAMES}
+    names = list(FIELD_NAMES)
+    # One product for the coordinates and every field: the basis is read once.
+    columns = np.column_stack([surface.vertices]
+                              + [field_values(surface, curvature, name) for name in names])
+    both = project(vectors, mass, columns)
+    coords = np.ascontiguousarray(both[:, :3])
+    coefficients = {name: np.ascontiguousarray(both[:, 3 + i]) for i, name in enumerate(names)}
     k = max(1, min(int(k), vectors.shape[1]))
     return Projections(coords, coefficients, k, reconstruct(vectors, coords, k))
 
@@ -197,10 +201,14 @@ def send_item(conn, item: tuple[str, int, object]) -> None:
     ops, basis, extra = payload
     vectors = basis.vectors
     head = replace(basis, vectors=np.empty((vectors.shape[0], 0)))
-    conn.send(("eigen-head", generation, (ops, head, extra, vectors.shape)))
+    # Column pieces of a Fortran-ordered basis (the solvers' own order) are contiguous
+    # as they are; a C-ordered one is sent in C order.
+    order = "F" if vectors.flags.f_contiguous else "C"
+    conn.send(("eigen-head", generation, (ops, head, extra, vectors.shape, order)))
     step = max(1, CHUNK_BYTES // max(1, 8 * vectors.shape[0]))
     for start in range(0, vectors.shape[1], step):
-        conn.send(("eigen-part", generation, np.ascontiguousarray(vectors[:, start:start + step])))
+        piece = vectors[:, start:start + step]
+        conn.send(("eigen-part", generation, np.asarray(piece, order=order)))
 
 
 def receive_items(conn) -> Iterator[tuple[str, int, object]]:
@@ -213,8 +221,8 @@ def receive_items(conn) -> Iterator[tuple[str, int, object]]:
             yield ("exit", 0, None)
             return
         if kind == "eigen-head":
-            ops, head, extra, shape = payload
-            building = [generation, ops, head, extra, np.empty(shape), 0]
+            ops, head, extra, shape, order = payload
+            building = [generation, ops, head, extra, np.empty(shape, order=order), 0]
             if shape[1] == 0:
                 kind, payload = "eigen-part", np.empty((shape[0], 0))
             else:

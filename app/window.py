@@ -206,9 +206,10 @@ class MainWindow(QMainWindow):
         self.controls.reset.clicked.connect(self.reset_to_preset)
         self.spectrum.pin_requested.connect(self.pin_reference)
         self.spectrum.unpin.clicked.connect(self.clear_reference)
-        # A drag sends its latest value once it pauses for this long (the engine drops
-        # superseded work between stages anyway).
-        self._debounced_request = qdebounced(self.request, timeout=80)
+        # A change is sent at once (leading edge: a click or a key press costs no
+        # wait); the values of a drag that follow are held back until it pauses for
+        # this long, then the latest is sent (the engine stops superseded work).
+        self._debounced_request = qdebounced(self.request, timeout=80, leading=True)
         self._build_menus()
         self._sync = sync
         self.pending: ViewerState | None = None

@@ -56,19 +56,27 @@ class Products:
     sub_a_h : callable
         ``sub_a_h(w, a, h)`` does ``w -= a @ h`` in place.
     a_s : callable
-        ``a_s(a, s)`` returns ``a @ s`` (the Ritz vectors).
+        ``a_s(a, s, out)`` returns ``a @ s`` (the Ritz vectors), written to ``out``
+        (an (n, q) Fortran-ordered array) unless it is ``None``.
     """
 
     at_b: Callable[[np.ndarray, np.ndarray], np.ndarray]
     sub_a_h: Callable[[np.ndarray, np.ndarray, np.ndarray], None]
-    a_s: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    a_s: Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray]
 
 
 def _np_sub(w: np.ndarray, a: np.ndarray, h: np.ndarray) -> None:
     w -= a @ h
 
 
-NUMPY_PRODUCTS = Products(lambda a, w: a.T @ w, _np_sub, lambda a, s: a @ s)
+def _np_a_s(a: np.ndarray, s: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+    if out is None:
+        return np.asfortranarray(a @ s)
+    out[...] = a @ s
+    return out
+
+
+NUMPY_PRODUCTS = Products(lambda a, w: a.T @ w, _np_sub, _np_a_s)
 
 
 def _cholesky_qr(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -198,9 +206,9 @@ class _Krylov:
         coupling = self.proj[m:m + b, m - b:m]
         return theta, s, np.linalg.norm(coupling @ s[-b:, :], axis=0)
 
-    def vectors(self, coeffs: np.ndarray) -> np.ndarray:
-        """Ritz vectors ``Q s`` of the Krylov part, shape (n, r)."""
-        return self.products.a_s(self.basis[:, self.p0:self.done], coeffs)
+    def vectors(self, coeffs: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Ritz vectors ``Q s`` of the Krylov part, shape (n, r), into ``out`` if given."""
+        return self.products.a_s(self.basis[:, self.p0:self.done], coeffs, out)
 
     def converged(self, theta: np.ndarray, res: np.ndarray, tol: float, scale: float
                   ) -> np.ndarray:
@@ -355,6 +363,8 @@ def interval_lanczos(
     known: tuple[np.ndarray, np.ndarray] | None = None,
     products: Products = NUMPY_PRODUCTS,
     stop: Callable[[], bool] | None = None,
+    order_by: Callable[[np.ndarray], np.ndarray] | None = None,
+    out: Callable[[int], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Every eigenpair of a symmetric operator whose ``θ`` passes ``inside``.
 
@@ -376,11 +386,18 @@ def interval_lanczos(
         (required with one).
     block, tol, max_basis, seed, known, products, stop
         As for :func:`block_lanczos` (``max_basis`` defaults to ``8·count + 40b``).
+    order_by : callable, optional
+        ``order_by(theta)`` → the keys the pairs are returned in ascending order
+        of (default ``theta`` itself; a slice passes ``λ = σ + 1/θ``).
+    out : callable, optional
+        ``out(count)`` → a Fortran-ordered (n, count) array to write the
+        eigenvectors to (a block of columns of the caller's basis: no copy);
+        called once, at the end.
 
     Returns
     -------
     theta : ndarray, shape (count,)
-        Eigenvalues of ``T`` passing ``inside``, ascending.
+        Eigenvalues of ``T`` passing ``inside``, ascending (in ``order_by``).
     vectors : ndarray, shape (n, count)
         Orthonormal eigenvectors.
     applications : int
@@ -438,10 +455,8 @@ def interval_lanczos(
         log.debug("interval Lanczos: basis %d, %d in the interval, %d/%d converged",
                   kry.size, found, int(ok.sum()), want)
         if found == want and ok.all():
-            values = np.concatenate([kry.known_theta[known_in], theta[mask]])
-            vecs = np.hstack([kry.basis[:, :p0][:, known_in], kry.vectors(s[:, mask])])
-            order = np.argsort(values)
-            return values[order], vecs[:, order], kry.size
+            values, vecs = _gather(kry, known_in, theta[mask], s[:, mask], order_by, out)
+            return values, vecs, kry.size
         done = int(ok.sum())
         ahead = 2 * b
         if last is not None and done > last[1]:
@@ -449,3 +464,30 @@ def interval_lanczos(
             ahead = max(ahead, min(int(0.8 * (want - done) / rate), kry.size // 3))
         last = (kry.size, done)
         next_check = kry.size + b * (-(-ahead // b))
+
+
+def _gather(kry: _Krylov, known_in: np.ndarray, theta: np.ndarray, coeffs: np.ndarray,
+            order_by: Callable[[np.ndarray], np.ndarray] | None,
+            out: Callable[[int], np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """The known pairs passing and the Ritz pairs, sorted, their vectors written once.
+
+    The Ritz vectors of a slice (24 MB at 20,081 × 150) are computed straight into
+    their sorted columns of ``out``: only the known vectors are copied.
+    """
+    known_theta = kry.known_theta[known_in]
+    values = np.concatenate([known_theta, theta])
+    order = np.argsort(values if order_by is None else order_by(values), kind="stable")
+    place = np.empty(len(values), dtype=int)
+    place[order] = np.arange(len(values))  # the column each value goes to
+    count = len(values)
+    vecs = np.empty((kry.n, count), order="F") if out is None else out(count)
+    nk = len(known_theta)
+    vecs[:, place[:nk]] = kry.basis[:, :kry.p0][:, known_in]
+    ritz_place = place[nk:]
+    by_place = np.argsort(ritz_place)
+    cols = ritz_place[by_place]
+    if len(cols) and cols[-1] - cols[0] == len(cols) - 1:  # one block of columns
+        kry.vectors(coeffs[:, by_place], vecs[:, cols[0]:cols[-1] + 1])
+    elif len(cols):
+        vecs[:, cols] = kry.vectors(coeffs[:, by_place])
+    return values[order], vecs

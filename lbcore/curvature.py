@@ -95,9 +95,10 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """
     p = vertices[faces]
     fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    n = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(n, faces[:, k], fn)
+    count = len(vertices)
+    corners = faces.T.ravel()  # each face's sum goes to its three corners
+    n = np.stack([np.bincount(corners, weights=np.tile(fn[:, c], 3), minlength=count)
+                  for c in range(3)], axis=1)
     return _unit(n)
 
 
@@ -305,15 +306,19 @@ def _normal_equations(u: np.ndarray, v: np.ndarray, w: np.ndarray, weight: np.nd
     """
     b, m = u.shape
     q = 2 * degree + 1
-    wu = np.empty((b, q, m))  # weight · u^a
-    vp = np.empty((b, q, m))  # v^c
-    wu[:, 0] = weight
-    vp[:, 0] = 1.0
+    # Powers first in (q, b, m): each one product of two contiguous arrays (in (b, q, m)
+    # each would be b short rows, 1.7× slower); the products read them as (b, q, m).
+    wu = np.empty((q, b, m))  # weight · u^a
+    vp = np.empty((q, b, m))  # v^c
+    wu[0] = weight
+    vp[0] = 1.0
     for a in range(1, q):
-        np.multiply(wu[:, a - 1], u, out=wu[:, a])
-        np.multiply(vp[:, a - 1], v, out=vp[:, a])
-    moments = wu @ vp.transpose(0, 2, 1)  # (b, q, q): Σ weight u^a v^c
-    height = (wu[:, :degree + 1] * w[:, None, :]) @ vp[:, :degree + 1].transpose(0, 2, 1)
+        np.multiply(wu[a - 1], u, out=wu[a])
+        np.multiply(vp[a - 1], v, out=vp[a])
+    wu_b = wu.transpose(1, 0, 2)  # (b, q, m)
+    vp_b = vp.transpose(1, 2, 0)  # (b, m, q)
+    moments = wu_b @ vp_b  # (b, q, q): Σ weight u^a v^c
+    height = (wu_b[:, :degree + 1] * w[:, None, :]) @ vp_b[:, :, :degree + 1]
     a, c = _EXPONENTS[degree]
     gram = moments[:, a[:, None] + a[None, :], c[:, None] + c[None, :]]
     return gram, height[:, a, c][:, :, None]
@@ -333,7 +338,7 @@ def _fit_jets(
     rings: int,
     degree: int,
     width: float | None,
-    chunk: int = 2048,
+    chunk: int | None = None,
     at: np.ndarray | None = None,
     nbr: np.ndarray | None = None,
     edges: np.ndarray | None = None,
@@ -342,7 +347,8 @@ def _fit_jets(
 
     ``at`` picks the vertices to fit (default all, then ``n`` below is their
     number); ``nbr`` passes neighbourhoods already computed for ``rings``, ``edges``
-    the mesh's edges.
+    the mesh's edges; ``chunk`` vertices are fitted at a time (default: by the
+    neighbourhood size).
 
     Returns
     -------
@@ -364,6 +370,9 @@ def _fit_jets(
         nbr = _neighbourhoods(faces, len(vertices), rings)
     at = np.arange(len(vertices)) if at is None else np.asarray(at)
     n = len(at)
+    # Vertices fitted at a time: their (9, chunk, m) temporaries stay in the cache
+    # (chunks of 2,048 at 20,081 vertices took 1.3× as long, 45,225: 1.6×).
+    chunk = int(chunk or max(128, 32768 // nbr.shape[1]))
     normals = vertex_normals(vertices, faces)
     towards = _first_neighbour_direction(vertices, faces, edges)
     p_count = (degree + 1) * (degree + 2) // 2
@@ -372,23 +381,33 @@ def _fit_jets(
     penalty = np.diag((np.arange(p_count) >= 6).astype(float))
     derivs = np.empty((n, 5))
     noise_var = np.full(n, np.nan)
+    # Coordinates one array each: gathers and products on (b, m) arrays, no (b, m, 3).
+    xyz = np.ascontiguousarray(vertices.T, dtype=float)
 
     def fit(start: int) -> None:
         sel = at[start:start + chunk]
         sl = slice(start, start + len(sel))
         idx = nbr[sel]
         valid = idx >= 0
-        d = vertices[np.where(valid, idx, 0)] - vertices[sel][:, None, :]
+        take = np.where(valid, idx, sel[:, None])  # padding: the vertex itself, d = 0
+        d = [c[take] - c[sel][:, None] for c in xyz]
         if width is None:
             weight = valid.astype(float)
         else:
-            r2 = np.einsum("nmk,nmk->nm", d, d)
-            weight = np.exp(-r2 / (2 * (width * scale) ** 2)) * valid
+            r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+            weight = np.exp(r2 * (-0.5 / (width * scale) ** 2))
+            weight *= valid
         nrm = normals[sel]
         e1, e2 = _tangent_frames(nrm, towards[sel])
-        u = np.einsum("nmk,nk->nm", d, e1) / scale
-        v = np.einsum("nmk,nk->nm", d, e2) / scale
-        w = np.einsum("nmk,nk->nm", d, nrm) / scale
+
+        def along(e: np.ndarray) -> np.ndarray:
+            f = e / scale
+            out = d[0] * f[:, 0, None]
+            out += d[1] * f[:, 1, None]
+            out += d[2] * f[:, 2, None]
+            return out
+
+        u, v, w = along(e1), along(e2), along(nrm)
         if width is None:  # the residuals need the monomials themselves
             basis = _monomials(u, v, degree).transpose(1, 0, 2)  # (b, p, m)
             wbasis = basis * weight[:, None, :]

@@ -134,12 +134,22 @@ def sub_a_h(w: np.ndarray, a: np.ndarray, h: np.ndarray) -> None:
         _gemm(False, a, h, w, -1.0, 1.0)
 
 
-def a_s(a: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """``a @ s`` for ``a`` (n, p) and ``s`` (p, q); returns (n, q), Fortran-ordered."""
+def a_s(a: np.ndarray, s: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``a @ s`` for ``a`` (n, p) and ``s`` (p, q): (n, q), Fortran-ordered.
+
+    ``out``, if given, is a Fortran-ordered (n, q) array the product is written to
+    (a block of columns of a larger Fortran array qualifies) and is returned.
+    """
     a, s = _fortran(a), np.asfortranarray(s, dtype=np.float64)
-    out = np.zeros((a.shape[0], s.shape[1]), order="F")
+    if out is None:
+        out = np.empty((a.shape[0], s.shape[1]), order="F")
+    elif out.shape != (a.shape[0], s.shape[1]):
+        raise ValueError(f"out has shape {out.shape}, the product {(a.shape[0], s.shape[1])}")
+    out = _fortran(out)
     if a.shape[1]:
         _gemm(False, a, s, out, 1.0, 0.0)
+    else:
+        out[:] = 0.0
     return out
 
 

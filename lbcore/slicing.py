@@ -235,12 +235,14 @@ Bounds = tuple[float, float, int]
 def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
                  root: np.ndarray, guess: tuple[float, float, int],
                  bounds: Callable[[], Bounds], known: np.ndarray | None, block: int,
-                 tol: float, seed: int, stop: Callable[[], bool] | None, lowest: bool
+                 tol: float, seed: int, stop: Callable[[], bool] | None, lowest: bool,
+                 out: Callable[[int], np.ndarray] | None = None,
                  ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
     """One slice's eigenpairs: (λ ascending, φ (n, count), solves, residuals).
 
     ``guess`` places the shift and plans the basis; ``bounds`` (which may block until
-    the inertia counts are done) says what the slice must find.
+    the inertia counts are done) says what the slice must find; ``out(count)``, if
+    given, is where φ is written (Fortran-ordered, shape (n, count)).
     """
     last: RuntimeError | None = None
     lo, hi, expected = guess
@@ -266,25 +268,28 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
         deflate = None
         if known is not None:
             deflate = (np.array([1.0 / (0.0 - sigma)]), known)
+        def eigenvalue(theta: np.ndarray, sigma: float = sigma) -> np.ndarray:
+            return sigma + 1.0 / theta
+
         try:
-            theta, y, solves = interval_lanczos(apply, len(root), target, expected, block, tol,
-                                                seed=seed + attempt, known=deflate,
-                                                products=MKL_PRODUCTS, stop=stop)
+            theta, phi, solves = interval_lanczos(apply, len(root), target, expected, block,
+                                                  tol, seed=seed + attempt, known=deflate,
+                                                  products=MKL_PRODUCTS, stop=stop,
+                                                  order_by=eigenvalue, out=out)
         except RuntimeError as exc:
             lo, hi, expected = bounds()
             log.warning("slice [%.4g, %.4g): %s; shifting", lo, hi, exc)
             last = exc
             continue
-        lam = sigma + 1.0 / theta
-        order = np.argsort(lam)
-        lam, phi = lam[order], y[:, order] / root
+        lam = eigenvalue(theta)
+        phi /= root  # y = B^{1/2} φ, in place
         return lam, phi, solves, residuals(stiffness, mass, lam, phi)
     assert last is not None
     raise last
 
 
 def _mend_cuts(stiffness: sp.spmatrix, mass: np.ndarray, values: list[np.ndarray],
-               vectors: list[np.ndarray], measured: list[np.ndarray], width: int = 8
+               phi: np.ndarray, measured: list[np.ndarray], width: int = 8
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Join the slices' pairs, with a Rayleigh–Ritz step across every cut.
 
@@ -294,16 +299,18 @@ def _mend_cuts(stiffness: sp.spmatrix, mass: np.ndarray, values: list[np.ndarray
     cut span both eigenvectors well: solving ``C`` and ``B`` projected on them (2w ×
     2w) makes them B-orthonormal exactly and leaves each pair as accurate or better.
 
+    ``phi`` (n, K) holds the slices' eigenvectors side by side and is changed in place.
+
     Returns
     -------
     values : ndarray, shape (K,)
         Ascending.
     vectors : ndarray, shape (n, K)
+        ``phi``.
     residuals : ndarray, shape (K,)
         ``measured`` joined, measured again where the step changed a pair.
     """
     lam = np.concatenate(values)
-    phi = np.hstack(vectors)
     res = np.concatenate(measured)
     edges = np.cumsum([len(v) for v in values])[:-1]
     for edge in edges:
@@ -413,8 +420,19 @@ def sliced_eigenpairs(
     # another thread counts the inertias (its count is needed only at its first check).
     first = seen[0] if seen else _weyl(int(k), area) * _fractions(s)[0]
     guess = (-1.0 / area, first, int(k * _fractions(s)[0]))
-    values, vectors, solves, measured = [], [], [], []
+    values, solves, measured = [], [], []
     halt = threading.Event()
+    basis: list[np.ndarray] = []  # the slices write their eigenvectors side by side here
+    making = threading.Lock()
+
+    def columns(i: int, count: int) -> np.ndarray:
+        cuts, counts = planned.result()
+        with making:
+            if not basis:
+                basis.append(np.empty((n, int(counts[-1])), order="F"))
+        if count != counts[i + 1] - counts[i]:
+            raise RuntimeError(f"slice {i} returned {count} pairs, not {counts[i + 1] - counts[i]}")
+        return basis[0][:, counts[i]:counts[i + 1]]
 
     def halted() -> bool:
         return halt.is_set() or (stop is not None and stop())
@@ -439,14 +457,14 @@ def sliced_eigenpairs(
 
         futures = [pool.submit(_solve_slice, pencil, stiffness, mass, root, guess,
                                lambda: bounds(0), known,
-                               block, tol, seed, halted, True)]
+                               block, tol, seed, halted, True, lambda c: columns(0, c))]
         cuts, counts = planned.result()
         _memory.put(key, {("cuts", int(k), s): (float(cuts[1]), float(cuts[-1]))})
         log.debug("slicing: cuts %s, counts %s, %d threads, %.3f s", np.round(cuts, 4),
                   counts, threads, time.perf_counter() - t0)
         futures += [pool.submit(_solve_slice, pencil, stiffness, mass, root, bounds(i),
                                 lambda i=i: bounds(i), None, block, tol, seed + 7919 * i,
-                                halted, False)
+                                halted, False, lambda c, i=i: columns(i, c))
                     for i in range(1, s) if counts[i + 1] > counts[i]]
         try:
             for future in futures:
@@ -454,20 +472,22 @@ def sliced_eigenpairs(
                 log.debug("slicing: slice %d done at %.3f s (%d solves)", len(values),
                           time.perf_counter() - t0, used)
                 values.append(lam)
-                vectors.append(phi)
                 solves.append(used)
                 measured.append(res)
                 rest = futures[len(values):]
                 # No partial result when the rest is done too (it would only be late).
                 if progress is not None and rest and not all(f.done() for f in rest):
-                    progress(np.concatenate(values), np.hstack(vectors),
+                    done = int(sum(len(v) for v in values))
+                    progress(np.concatenate(values), basis[0][:, :done].copy(),
                              np.concatenate(measured))
         except BaseException:
             halt.set()  # the running slices stop at their next block
             for future in futures:
                 future.cancel()
             raise
-    lam, phi, res = _mend_cuts(stiffness, mass, values, vectors, measured)
+    if not basis:  # no slice had any pair (k = 0 cannot happen; a guard all the same)
+        basis.append(np.empty((n, 0), order="F"))
+    lam, phi, res = _mend_cuts(stiffness, mass, values, basis[0], measured)
     lam, phi, res = lam[:k], phi[:, :k], res[:k]
     if n and phi.shape[1] != k:
         raise RuntimeError(f"slicing found {phi.shape[1]} of {k} eigenpairs")
