@@ -288,10 +288,13 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
     raise last
 
 
-def _mend_cuts(stiffness: sp.spmatrix, mass: np.ndarray, values: list[np.ndarray],
-               phi: np.ndarray, measured: list[np.ndarray], width: int = 8
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Join the slices' pairs, with a Rayleigh–Ritz step across every cut.
+#: Pairs on each side of a cut that :func:`_mend_cut` solves again.
+_MEND_WIDTH = 8
+
+
+def _mend_cut(stiffness: sp.spmatrix, mass: np.ndarray, lam: np.ndarray, phi: np.ndarray,
+              res: np.ndarray, edge: int, end: int, width: int = _MEND_WIDTH) -> None:
+    """A Rayleigh–Ritz step across the cut before column ``edge``, in place.
 
     Within a slice the eigenvectors are orthonormal to round-off (one Krylov basis);
     across slices only to ``residual / gap``, which for two nearly equal eigenvalues
@@ -299,32 +302,20 @@ def _mend_cuts(stiffness: sp.spmatrix, mass: np.ndarray, values: list[np.ndarray
     cut span both eigenvectors well: solving ``C`` and ``B`` projected on them (2w ×
     2w) makes them B-orthonormal exactly and leaves each pair as accurate or better.
 
-    ``phi`` (n, K) holds the slices' eigenvectors side by side and is changed in place.
-
-    Returns
-    -------
-    values : ndarray, shape (K,)
-        Ascending.
-    vectors : ndarray, shape (n, K)
-        ``phi``.
-    residuals : ndarray, shape (K,)
-        ``measured`` joined, measured again where the step changed a pair.
+    ``lam`` (K,), ``phi`` (n, K) and ``res`` (K,) hold the pairs and residuals of the
+    slices done so far side by side, up to column ``end``; the pairs changed are
+    measured again.
     """
-    lam = np.concatenate(values)
-    res = np.concatenate(measured)
-    edges = np.cumsum([len(v) for v in values])[:-1]
-    for edge in edges:
-        idx = np.arange(max(0, edge - width), min(len(lam), edge + width))
-        v = phi[:, idx]
-        bv = mass[:, None] * v
-        cv = stiffness @ v
-        g = v.T @ bv
-        kk = v.T @ cv
-        theta, y = sla.eigh(0.5 * (kk + kk.T), 0.5 * (g + g.T))
-        lam[idx] = theta
-        phi[:, idx] = v @ y
-        res[idx] = residuals(stiffness, mass, lam[idx], phi[:, idx])
-    return lam, phi, res
+    idx = np.arange(max(0, edge - width), min(end, edge + width))
+    v = phi[:, idx]
+    bv = mass[:, None] * v
+    cv = stiffness @ v
+    g = v.T @ bv
+    kk = v.T @ cv
+    theta, y = sla.eigh(0.5 * (kk + kk.T), 0.5 * (g + g.T))
+    lam[idx] = theta
+    phi[:, idx] = v @ y
+    res[idx] = residuals(stiffness, mass, lam[idx], phi[:, idx])
 
 
 def cores() -> int:
@@ -382,8 +373,10 @@ def sliced_eigenpairs(
         Threads (default :data:`default_workers`, else the cores this process may use).
     progress : callable, optional
         ``progress(values, vectors, residuals)`` with the pairs of the lowest
-        slices as soon as they are done, in order (called on the calling thread;
-        not when the slices after them are done as well).
+        slices as soon as they are done, in order, but for the few next to the
+        last cut (called on the calling thread; not when the slices after them
+        are done as well). ``vectors`` is a read-only-by-contract view of the
+        basis being filled: those columns do not change again.
     stop : callable, optional
         Polled by every slice before each block; True ends the solve with
         :class:`lbcore.block_lanczos.Cancelled` (the slices stop within a block).
@@ -420,7 +413,7 @@ def sliced_eigenpairs(
     # another thread counts the inertias (its count is needed only at its first check).
     first = seen[0] if seen else _weyl(int(k), area) * _fractions(s)[0]
     guess = (-1.0 / area, first, int(k * _fractions(s)[0]))
-    values, solves, measured = [], [], []
+    solves: list[int] = []
     halt = threading.Event()
     basis: list[np.ndarray] = []  # the slices write their eigenvectors side by side here
     making = threading.Lock()
@@ -466,20 +459,28 @@ def sliced_eigenpairs(
                                 lambda i=i: bounds(i), None, block, tol, seed + 7919 * i,
                                 halted, False, lambda c, i=i: columns(i, c))
                     for i in range(1, s) if counts[i + 1] > counts[i]]
+        done_ids = [0] + [i for i in range(1, s) if counts[i + 1] > counts[i]]
+        total = int(counts[-1])
+        lam_all, res_all = np.zeros(total), np.zeros(total)
         try:
-            for future in futures:
-                lam, phi, used, res = future.result()
-                log.debug("slicing: slice %d done at %.3f s (%d solves)", len(values),
+            for j, (i, future) in enumerate(zip(done_ids, futures, strict=True)):
+                lam, _, used, res = future.result()
+                lo, hi = int(counts[i]), int(counts[i + 1])
+                log.debug("slicing: slice %d done at %.3f s (%d solves)", i,
                           time.perf_counter() - t0, used)
-                values.append(lam)
+                lam_all[lo:hi], res_all[lo:hi] = lam, res
                 solves.append(used)
-                measured.append(res)
-                rest = futures[len(values):]
+                if j:  # the cut below this slice, now that both sides are done
+                    _mend_cut(stiffness, mass, lam_all, basis[0], res_all, lo, hi)
+                rest = futures[j + 1:]
                 # No partial result when the rest is done too (it would only be late).
+                # It leaves out the pairs the next cut's mending may change: the rest
+                # are final, so a view of them is handed over, no copy.
                 if progress is not None and rest and not all(f.done() for f in rest):
-                    done = int(sum(len(v) for v in values))
-                    progress(np.concatenate(values), basis[0][:, :done].copy(),
-                             np.concatenate(measured))
+                    done = hi - _MEND_WIDTH
+                    if done > 0:
+                        progress(lam_all[:done].copy(), basis[0][:, :done],
+                                 res_all[:done].copy())
         except BaseException:
             halt.set()  # the running slices stop at their next block
             for future in futures:
@@ -487,8 +488,7 @@ def sliced_eigenpairs(
             raise
     if not basis:  # no slice had any pair (k = 0 cannot happen; a guard all the same)
         basis.append(np.empty((n, 0), order="F"))
-    lam, phi, res = _mend_cuts(stiffness, mass, values, basis[0], measured)
-    lam, phi, res = lam[:k], phi[:, :k], res[:k]
+    lam, phi, res = lam_all[:k], basis[0][:, :k], res_all[:k]
     if n and phi.shape[1] != k:
         raise RuntimeError(f"slicing found {phi.shape[1]} of {k} eigenpairs")
     return lam, phi, SliceReport(cuts, counts, np.array(solves), res)

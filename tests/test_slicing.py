@@ -136,14 +136,17 @@ def test_dirichlet_slices():
 def test_progress_reports_the_lowest_slices_in_order(ops_b):
     c, m = ops_b.restricted()
     seen = []
-    vals, vecs, report = slicing.sliced_eigenpairs(c, m, 80, True, slices=4, workers=1,
-                                                   progress=lambda *a: seen.append(a))
+    # A copy of what each call hands over: the partial pairs must be final already
+    # (they are a view of the basis the slices go on filling).
+    vals, vecs, report = slicing.sliced_eigenpairs(
+        c, m, 80, True, slices=4, workers=1,
+        progress=lambda v, x, r: seen.append((v.copy(), x.copy(), r.copy())))
     assert len(seen) == 3  # one thread: each slice ends before the next starts
     sizes = [len(v) for v, _, _ in seen]
     assert sizes == sorted(sizes) and sizes[0] >= 10
     for v, x, r in seen:
         np.testing.assert_allclose(v, vals[:len(v)], rtol=1e-12)
-        np.testing.assert_allclose(np.abs(x), np.abs(vecs[:, :len(v)]), atol=1e-8)
+        np.testing.assert_array_equal(x, vecs[:, :len(v)])
         np.testing.assert_allclose(r, residuals(c, m, v, x), rtol=1e-6)
     np.testing.assert_allclose(report.residuals, residuals(c, m, vals, vecs), rtol=1e-6)
 

@@ -321,28 +321,32 @@ def test_turn_queue_runs_one_task_per_turn_latest_per_key(qtbot):
     assert ran[-1] == "e" and len(q) == 0
 
 
-def test_eigenbases_cross_the_pipe_in_pieces_and_arrive_whole():
+@pytest.mark.parametrize("shared", [True, False])
+@pytest.mark.parametrize("order", ["C", "F"])
+def test_eigenbases_cross_to_the_window_whole(shared, order):
     import multiprocessing as mp
+    from multiprocessing import shared_memory
 
     from app import engine
     from lbcore.eigensolver import Eigenbasis
 
     here, there = mp.Pipe()
     rng = np.random.default_rng(1)
-    basis = Eigenbasis(np.arange(7.0), rng.standard_normal((5000, 7)), "block", 1e-9)
+    vectors = np.asarray(rng.standard_normal((5000, 7)), order=order)
+    basis = Eigenbasis(np.arange(7.0), vectors, "block", 1e-9)
     old = engine.CHUNK_BYTES
     engine.CHUNK_BYTES = 3 * 8 * 5000  # three columns a piece
     sent = []
 
     class Counting:  # the sending end, counting what it sends
         def send(self, message):
-            sent.append(message[0])
+            sent.append(message)
             there.send(message)
 
     def produce():
         for item in [("stage", 3, "x"), ("eigen", 3, ("ops", basis, "extra")),
                      ("done", 3, 1.5)]:
-            engine.send_item(Counting(), item)
+            engine.send_item(Counting(), item, shared=shared)
         there.close()
 
     import threading
@@ -354,7 +358,13 @@ def test_eigenbases_cross_the_pipe_in_pieces_and_arrive_whole():
         sender.join()
     finally:
         engine.CHUNK_BYTES = old
-    assert sent.count("eigen-part") == 3  # 7 columns in pieces of 3
+    kinds_sent = [m[0] for m in sent]
+    if shared:  # one message with the block's name; the receiver removed the block
+        assert kinds_sent == ["stage", "eigen-shared", "done"]
+        with pytest.raises(FileNotFoundError):
+            shared_memory.SharedMemory(name=sent[1][2][-1])
+    else:
+        assert kinds_sent.count("eigen-part") == 3  # 7 columns in pieces of 3
     kinds = [k for k, _, _ in got]
     assert kinds == ["stage", "eigen", "done", "exit"]
     ops, back, extra = got[1][2]
@@ -362,6 +372,19 @@ def test_eigenbases_cross_the_pipe_in_pieces_and_arrive_whole():
     assert back.solver == "block" and back.max_residual == 1e-9
     np.testing.assert_array_equal(back.vectors, basis.vectors)
     np.testing.assert_array_equal(back.values, basis.values)
+
+
+def test_shared_blocks_left_unread_are_removed_when_the_engine_stops():
+    from multiprocessing import shared_memory
+
+    from app import engine
+
+    name = engine._to_shared(np.ones((10, 2)), "C")
+    assert name is not None
+    shared_memory.SharedMemory(name=name).close()  # it is there
+    engine._remove_unread()
+    with pytest.raises(FileNotFoundError):
+        shared_memory.SharedMemory(name=name)
 
 
 def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
