@@ -79,12 +79,16 @@ def _np_a_s(a: np.ndarray, s: np.ndarray, out: np.ndarray | None) -> np.ndarray:
 NUMPY_PRODUCTS = Products(lambda a, w: a.T @ w, _np_sub, _np_a_s)
 
 
-def _cholesky_qr(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """``w = q r`` by Cholesky QR, twice (BLAS-3); ``None`` if ``w`` is near rank-deficient."""
+def _cholesky_qr(w: np.ndarray, products: Products = NUMPY_PRODUCTS
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """``w = q r`` by Cholesky QR, twice (BLAS-3); ``None`` if ``w`` is near rank-deficient.
+
+    ``w`` (n, b) is Fortran-ordered; so is ``q``.
+    """
     r_total = np.eye(w.shape[1])
     q = w
     for _ in range(2):
-        gram = q.T @ q
+        gram = products.at_b(q, q)
         try:
             r = sla.cholesky(gram, lower=False, check_finite=False)
         except np.linalg.LinAlgError:
@@ -94,20 +98,21 @@ def _cholesky_qr(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
             return None
         # q r⁻¹ as one product with the small inverse: a triangular solve with n
         # right-hand sides runs many times slower than a GEMM here.
-        q = q @ sla.solve_triangular(r, np.eye(r.shape[0]), lower=False, check_finite=False)
+        q = products.a_s(q, sla.solve_triangular(r, np.eye(r.shape[0]), lower=False,
+                                                 check_finite=False), None)
         r_total = r @ r_total
     return q, r_total
 
 
-def _orthonormal_block(w: np.ndarray, basis: np.ndarray, rng: np.random.Generator
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def _orthonormal_block(w: np.ndarray, basis: np.ndarray, rng: np.random.Generator,
+                       products: Products = NUMPY_PRODUCTS) -> tuple[np.ndarray, np.ndarray]:
     """Orthonormalise ``w`` (already orthogonal to ``basis``): ``w = q r``.
 
     Cholesky QR twice where ``w`` is well conditioned; otherwise Householder QR,
     with (nearly) dependent columns replaced by fresh random directions
     orthogonal to everything so far (their rows of ``r`` are zero).
     """
-    fast = _cholesky_qr(w)
+    fast = _cholesky_qr(w, products)
     if fast is not None:
         return fast
     q, r = sla.qr(w, mode="economic", check_finite=False)
@@ -145,7 +150,7 @@ class _Krylov:
         start = np.asfortranarray(self.rng.standard_normal((n, self.b)))
         for _ in range(2):
             self._project_out(start, self.basis[:, :self.p0])
-        q, _ = _orthonormal_block(start, self.basis[:, :self.p0], self.rng)
+        q, _ = _orthonormal_block(start, self.basis[:, :self.p0], self.rng, products)
         self.basis[:, self.p0:self.p0 + self.b] = q
         self.cur = self.p0 + self.b  # columns in the basis
         self.done = self.p0  # columns T has been applied to
@@ -175,7 +180,7 @@ class _Krylov:
         if np.any(np.linalg.norm(w, axis=0) < 0.5 * norm_before):
             h += self._project_out(w, active)
         self.proj[:self.cur, applied:self.done] = h
-        q, r = _orthonormal_block(w, active, self.rng)
+        q, r = _orthonormal_block(w, active, self.rng, self.products)
         self.basis[:, self.cur:self.cur + b] = q
         self.proj[self.cur:self.cur + b, applied:self.done] = r
         self.cur += b

@@ -368,7 +368,9 @@ def sliced_eigenpairs(
     block : int
         Block size of each slice's Lanczos.
     tol : float
-        Convergence tolerance on ``‖T y − θ y‖ / |θ|``.
+        Convergence tolerance on ``‖T y − θ y‖ / |θ|``. (1e-10 saves 2–6 % of
+        the solves of the slice that sets the pace, eigenvalues as exact, but
+        the pencil residuals of the lowest pairs of a slice grow to ~1.5e-8.)
     workers : int, optional
         Threads (default :data:`default_workers`, else the cores this process may use).
     progress : callable, optional
