@@ -260,3 +260,44 @@ def test_figure_workers_share_the_cores(monkeypatch):
     assert slicing.default_workers == 2 and slicing._workers(None) == 2
     figures._share_cores(20)
     assert slicing._workers(None) == 1
+
+
+@pytest.mark.parametrize("steps", [5, 6])
+@pytest.mark.parametrize("with_known", [False, True])
+def test_krylov_basis_with_late_sweeps_is_orthonormal_and_projects_exactly(steps, with_known):
+    # Every other block is swept against the basis one step late, after T was applied
+    # to it. Here each provisional block is given a part 1e-6 along the older columns
+    # (the generating coefficients changed to match, so the Lanczos relation holds):
+    # the projected matrix must still be Qᵀ T Q to round-off (the correction is exact,
+    # not first order), and Q orthonormal, whichever kind of step came last.
+    from lbcore.block_lanczos import _Krylov
+
+    rng = np.random.default_rng(3)
+    n = 400
+    theta = np.concatenate([1.0 / np.linspace(0.05, 1.0, 40), rng.uniform(-0.1, 0.1, n - 40)])
+    vecs, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    t = (vecs * theta) @ vecs.T
+    known = (theta[:1], vecs[:, :1].copy()) if with_known else None  # deflated exactly
+    kry = _Krylov(lambda x: t @ x, n, 8, 200, 0, known, NUMPY_PRODUCTS)
+    b = kry.b
+    for _ in range(steps):
+        kry.extend()
+        if kry.provisional:
+            start = kry.cur - b
+            c = 1e-6 * rng.standard_normal((start, b))
+            gen = slice(start - b, start)
+            r = kry.proj[start:kry.cur, gen]
+            kry.basis[:, start:kry.cur] += kry.basis[:, :start] @ c
+            kry.proj[:start, gen] -= c @ r
+    theta_r, s, res = kry.ritz()  # settles the newest block
+    assert not kry.provisional
+    q = kry.basis[:, :kry.cur]
+    assert np.abs(q.T @ q - np.eye(kry.cur)).max() < 1e-13
+    m = kry.done
+    exact = q.T @ (t @ q[:, kry.p0:m])
+    np.testing.assert_allclose(kry.proj[:kry.cur, kry.p0:m], exact,
+                               atol=1e-13 * np.abs(theta).max())
+    # the Ritz residual estimates are the true residuals
+    y = kry.vectors(s)
+    true = np.linalg.norm(t @ y - y * theta_r, axis=0)
+    np.testing.assert_allclose(res, true, rtol=1e-6, atol=1e-12 * np.abs(theta).max())
