@@ -10,9 +10,8 @@ import logging
 import queue
 import threading
 import time
-from collections import deque
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -23,15 +22,11 @@ from lbcore.operators import assemble
 from lbcore.spectral import project, reconstruct
 
 from .state import FIELD_NAMES, ViewerState
+from .transfer import SHARED, send_item
 
-__all__ = ["Job", "Projections", "pipeline", "serve", "send_item", "receive_items"]
+__all__ = ["Job", "Projections", "pipeline", "serve"]
 
 log = logging.getLogger(__name__)
-
-# Eigenvectors cross the pipe in pieces of about this many bytes: unpickling holds
-# the GIL, and one 45,225 × 300 basis in one piece would freeze the window ~60 ms.
-CHUNK_BYTES = 2 * 2**20
-
 
 @dataclass(frozen=True)
 class Job:
@@ -145,7 +140,7 @@ def _progressive_eigenbasis(ops, k: int, solver: str, seed: int) -> Iterator:
     def run() -> None:
         try:
             outcome["basis"] = solve_eigenbasis(ops, k, solver, seed=seed, progress=progress,
-                                                stop=cancel.is_set)
+                                                stop=cancel.is_set, allocate=SHARED.allocate)
         except (_Cancelled, Cancelled):
             pass
         except Exception as exc:  # noqa: BLE001 - handed to the generator, re-raised there
@@ -175,16 +170,6 @@ def serve(conn) -> None:
     # It runs at normal priority: since the window renders on a thread of its own it
     # needs little CPU, and at nice 10 (session 2) a geometry change at 20,081
     # vertices took 14.3 s instead of 10.8 s on this shared machine, stalls no shorter.
-    from multiprocessing import resource_tracker
-
-    resource_tracker.ensure_running()  # now, not at the first eigenbasis sent
-    try:
-        _serve(conn)
-    finally:
-        _remove_unread()
-
-
-def _serve(conn) -> None:
     pending: Job | None = None
     while True:
         job = pending if pending is not None else conn.recv()
@@ -201,132 +186,3 @@ def _serve(conn) -> None:
                     return
                 pending = newer
                 break
-
-
-def send_item(conn, item: tuple[str, int, object], shared: bool = True) -> None:
-    """Send one pipeline item; an eigenbasis's vectors go by shared memory.
-
-    The vectors (48 MB at 20,081 × 300) are copied into a new shared-memory block
-    whose name crosses the pipe; the receiver copies them out and removes the block
-    (:func:`receive_items`). Through the pipe they cost two more copies and the
-    pickling on each side: 0.07 s here and as much in the window at 20,081.
-    Where shared memory fails (``shared=False``, or no ``/dev/shm``) they go
-    through the pipe in column pieces of :data:`CHUNK_BYTES`.
-    """
-    kind, generation, payload = item
-    if kind != "eigen":
-        conn.send(item)
-        return
-    ops, basis, extra = payload
-    vectors = basis.vectors
-    head = replace(basis, vectors=np.empty((vectors.shape[0], 0)))
-    # Column pieces of a Fortran-ordered basis (the solvers' own order) are contiguous
-    # as they are; a C-ordered one is sent in C order.
-    order = "F" if vectors.flags.f_contiguous else "C"
-    name = _to_shared(vectors, order) if shared else None
-    if name is not None:
-        conn.send(("eigen-shared", generation, (ops, head, extra, vectors.shape, order, name)))
-        return
-    conn.send(("eigen-head", generation, (ops, head, extra, vectors.shape, order)))
-    step = max(1, CHUNK_BYTES // max(1, 8 * vectors.shape[0]))
-    for start in range(0, vectors.shape[1], step):
-        piece = vectors[:, start:start + step]
-        conn.send(("eigen-part", generation, np.asarray(piece, order=order)))
-
-
-def _to_shared(vectors: np.ndarray, order: str) -> str | None:
-    """A new shared-memory block holding ``vectors``; its name, or None if that fails."""
-    from multiprocessing import resource_tracker, shared_memory
-
-    try:
-        block = shared_memory.SharedMemory(create=True, size=max(1, vectors.nbytes))
-    except OSError as exc:
-        log.warning("no shared memory (%s): the eigenvectors go through the pipe", exc)
-        return None
-    try:
-        view = np.ndarray(vectors.shape, dtype=np.float64, buffer=block.buf, order=order)
-        view[...] = vectors
-        del view
-    except BaseException:
-        block.close()
-        block.unlink()
-        raise
-    # The receiver removes it: this process's tracker must not (nor warn at exit).
-    resource_tracker.unregister(block._name, "shared_memory")  # noqa: SLF001
-    block.close()
-    _SENT.append(block.name)
-    return block.name
-
-
-#: Names of the last shared-memory blocks sent: the engine removes any still there
-#: when it stops (a window closed before reading them).
-_SENT: deque[str] = deque(maxlen=16)
-
-
-def _remove_unread() -> None:
-    from multiprocessing import shared_memory
-
-    while _SENT:
-        name = _SENT.popleft()
-        try:
-            block = shared_memory.SharedMemory(name=name)
-        except (FileNotFoundError, OSError):
-            continue  # read and removed, as it should be
-        block.close()
-        block.unlink()
-
-
-def _from_shared(name: str, shape: tuple[int, int], order: str) -> np.ndarray:
-    """The array in shared-memory block ``name``, copied out; the block is removed."""
-    from multiprocessing import shared_memory
-
-    block = shared_memory.SharedMemory(name=name)
-    try:
-        view = np.ndarray(shape, dtype=np.float64, buffer=block.buf, order=order)
-        out = np.empty(shape, order=order)
-        np.copyto(out, view)
-        del view
-    finally:
-        block.close()
-        block.unlink()
-    return out
-
-
-def receive_items(conn) -> Iterator[tuple[str, int, object]]:
-    """What :func:`serve` sends, pieces put back together; ``("exit", 0, None)`` at the end."""
-    building = None  # (generation, ops, head, extra, vectors, columns filled)
-    while True:
-        try:
-            kind, generation, payload = conn.recv()
-        except (EOFError, OSError):
-            yield ("exit", 0, None)
-            return
-        if kind == "eigen-shared":
-            ops, head, extra, shape, order, name = payload
-            try:
-                vectors = _from_shared(name, shape, order)
-            except OSError as exc:
-                yield ("error", generation, f"the eigenvectors did not arrive: {exc}")
-                continue
-            yield ("eigen", generation, (ops, replace(head, vectors=vectors), extra))
-            continue
-        if kind == "eigen-head":
-            ops, head, extra, shape, order = payload
-            building = [generation, ops, head, extra, np.empty(shape, order=order), 0]
-            if shape[1] == 0:
-                kind, payload = "eigen-part", np.empty((shape[0], 0))
-            else:
-                continue
-        if kind == "eigen-part":
-            if building is None or building[0] != generation:
-                continue  # a piece of a basis whose header was not seen
-            done = building[5]
-            building[4][:, done:done + payload.shape[1]] = payload
-            building[5] = done + payload.shape[1]
-            if building[5] < building[4].shape[1]:
-                continue
-            gen, ops, head, extra, vectors, _ = building
-            building = None
-            yield ("eigen", gen, (ops, replace(head, vectors=vectors), extra))
-            continue
-        yield (kind, generation, payload)

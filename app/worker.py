@@ -22,8 +22,9 @@ from collections.abc import Iterator
 from PySide6.QtCore import QObject, Signal
 from superqt.utils import thread_worker
 
-from .engine import Job, pipeline, receive_items, serve
+from .engine import Job, pipeline, serve
 from .state import ViewerState
+from .transfer import receive_items
 
 __all__ = ["Runner"]
 

@@ -158,7 +158,9 @@ def _dense(c: sp.csc_matrix, m: np.ndarray, k: int) -> tuple[np.ndarray, np.ndar
 def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
                      seed: int = 0,
                      progress: Callable[[Eigenbasis], None] | None = None,
-                     stop: Callable[[], bool] | None = None) -> Eigenbasis:
+                     stop: Callable[[], bool] | None = None,
+                     allocate: Callable[[tuple[int, int]], np.ndarray] | None = None,
+                     ) -> Eigenbasis:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ``.
 
     Parameters
@@ -178,6 +180,10 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
     stop : callable, optional
         Polled by ``slice`` and ``block`` as they go; True ends the solve with
         :class:`Cancelled` within a block of solves.
+    allocate : callable, optional
+        ``allocate(shape)`` → an uninitialised Fortran-ordered float64 array, where
+        ``slice`` writes the eigenvectors (the viewer's engine gives shared memory,
+        so that the window maps the basis instead of receiving a copy).
 
     Returns
     -------
@@ -211,7 +217,8 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         if solver == "slice":
             try:
                 vals, vecs, report = slicing.sliced_eigenpairs(c, m, int(k), neumann, seed=seed,
-                                                               progress=partial, stop=stop)
+                                                               progress=partial, stop=stop,
+                                                               allocate=allocate)
                 log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
                 return _finish(ops, c, m, vals, vecs, used, report.residuals)
             except RuntimeError as exc:  # MKLUnavailable included

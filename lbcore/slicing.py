@@ -348,6 +348,7 @@ def sliced_eigenpairs(
     workers: int | None = None,
     progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
     stop: Callable[[], bool] | None = None,
+    allocate: Callable[[tuple[int, int]], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, SliceReport]:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ`` by spectrum slicing.
 
@@ -382,6 +383,9 @@ def sliced_eigenpairs(
     stop : callable, optional
         Polled by every slice before each block; True ends the solve with
         :class:`lbcore.block_lanczos.Cancelled` (the slices stop within a block).
+    allocate : callable, optional
+        ``allocate(shape)`` → the Fortran-ordered float64 array the eigenvectors
+        are written to (default ``np.empty``); ``vectors`` is its first ``k`` columns.
 
     Returns
     -------
@@ -424,7 +428,11 @@ def sliced_eigenpairs(
         cuts, counts = planned.result()
         with making:
             if not basis:
-                basis.append(np.empty((n, int(counts[-1])), order="F"))
+                shape = (n, int(counts[-1]))
+                made = allocate(shape) if allocate else np.empty(shape, order="F")
+                if made.shape != shape or not made.flags.f_contiguous:
+                    raise ValueError(f"allocate gave {made.shape}, not a Fortran {shape}")
+                basis.append(made)
         if count != counts[i + 1] - counts[i]:
             raise RuntimeError(f"slice {i} returned {count} pairs, not {counts[i + 1] - counts[i]}")
         return basis[0][:, counts[i]:counts[i + 1]]
