@@ -13,7 +13,7 @@ import time
 from dataclasses import replace
 
 import numpy as np
-from PySide6.QtCore import QElapsedTimer, QTimer
+from PySide6.QtCore import QElapsedTimer, QEventLoop, QTimer
 from PySide6.QtWidgets import QApplication
 
 from app.state import ViewerState
@@ -22,12 +22,22 @@ from lbcore.mesh import grid_for_density
 
 
 def wait_for(app, predicate, timeout_s=600.0):
+    """Run the event loop until ``predicate()``, sleeping between events as ``exec`` does.
+
+    (Polling every 2 ms, as this did until session 5, took 0.05 s of CPU a 2 s wait from
+    the engine it measures; a heartbeat timer bounds each wait instead.)
+    """
     t0 = time.perf_counter()
-    while not predicate():
-        app.processEvents()
-        time.sleep(0.002)
-        if time.perf_counter() - t0 > timeout_s:
-            raise TimeoutError
+    heartbeat = QTimer()
+    heartbeat.setInterval(20)
+    heartbeat.start()
+    try:
+        while not predicate():
+            app.processEvents(QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
+            if time.perf_counter() - t0 > timeout_s:
+                raise TimeoutError
+    finally:
+        heartbeat.stop()
 
 
 def measure(app, density: int, kmax: int) -> dict[str, float]:
