@@ -204,8 +204,7 @@ class _Krylov:
         # Coefficients of T x on the clean basis: x = q r2 + Q h_q, so the part of
         # ``local`` along x's columns goes to q's rows (· r2) and the older ones (· h_q).
         h[:applied] = g_w
-        h[recent] += np.vstack([local[:applied - recent.start],
-                                np.zeros((self.cur - applied, b))])
+        h[recent.start:applied] += local[:applied - recent.start]
         along_x = local[applied - recent.start:]
         h[:applied] += h_q @ along_x
         h[applied:self.cur] += r2 @ along_x

@@ -433,9 +433,7 @@ def sliced_eigenpairs(
                 if made.shape != shape or not made.flags.f_contiguous:
                     raise ValueError(f"allocate gave {made.shape}, not a Fortran {shape}")
                 basis.append(made)
-        if count != counts[i + 1] - counts[i]:
-            raise RuntimeError(f"slice {i} returned {count} pairs, not {counts[i + 1] - counts[i]}")
-        return basis[0][:, counts[i]:counts[i + 1]]
+        return basis[0][:, counts[i]:counts[i] + count]  # count: what bounds(i) said
 
     def halted() -> bool:
         return halt.is_set() or (stop is not None and stop())
@@ -496,8 +494,6 @@ def sliced_eigenpairs(
             for future in futures:
                 future.cancel()
             raise
-    if not basis:  # no slice had any pair (k = 0 cannot happen; a guard all the same)
-        basis.append(np.empty((n, 0), order="F"))
     lam, phi, res = lam_all[:k], basis[0][:, :k], res_all[:k]
     if n and phi.shape[1] != k:
         raise RuntimeError(f"slicing found {phi.shape[1]} of {k} eigenpairs")
