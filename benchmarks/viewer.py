@@ -1,9 +1,11 @@
 """Viewer latency: GUI-thread stalls during a geometry change, time to curvature and to
 reconstruction, and the cost of a k change. Needs a display (run under xvfb-run).
 
-    xvfb-run -a python benchmarks/viewer.py [--densities 20081,45225] [--kmax 300]
+    xvfb-run -a python benchmarks/viewer.py [--densities 20081,45225] [--kmax 300] [--changes 3]
 
-Prints one table; nothing here is asserted (the machine is shared and noisy).
+Prints one table; nothing here is asserted (the machine is shared and noisy). The times
+of a geometry change are the medians of ``--changes`` changes (and the best, for the
+reconstruction).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def wait_for(app, predicate, timeout_s=600.0):
         heartbeat.stop()
 
 
-def measure(app, density: int, kmax: int) -> dict[str, float]:
+def measure(app, density: int, kmax: int, changes: int = 1) -> dict[str, float]:
     w = MainWindow(replace(ViewerState(), grid=grid_for_density(density), kmax=kmax, k=100))
     w.resize(1600, 1000)
     w.show()
@@ -68,9 +70,16 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
 
     w.runner.result.connect(stamp)
     timer.start()
-    t0 = time.perf_counter()
-    w.controls.sliders["h0"].setValue(0.3)  # debounced 80 ms, then the worker runs
-    wait_for(app, lambda: done["n"] >= 2)
+    # ``changes`` geometry changes one after the other (h0 0.30, 0.25, 0.30, …), each
+    # timed from the slider's move; the medians are reported, and the best.
+    per_change: dict[str, list[float]] = {"curvature": [], "eigen": [], "last eigen": []}
+    for i in range(changes):
+        stamps.clear()
+        t0 = time.perf_counter()
+        w.controls.sliders["h0"].setValue(0.3 if i % 2 == 0 else 0.25)  # sent at once
+        wait_for(app, lambda i=i: done["n"] >= 2 + i)
+        for key, values in per_change.items():
+            values.append(stamps[key] - t0)
     timer.stop()
     geometry_gaps = list(gaps)
     # k changes: from the slider's move to view (d) rendered with the new k, and the
@@ -115,9 +124,10 @@ def measure(app, density: int, kmax: int) -> dict[str, float]:
     return {
         "max_gap_ms": float(max(geometry_gaps) - 10.0),
         "k_gap_ms": float(max(k_gaps) - 10.0),
-        "curvature_s": stamps["curvature"] - t0,
-        "first_reconstruction_s": stamps["eigen"] - t0,
-        "reconstruction_s": stamps["last eigen"] - t0,
+        "curvature_s": float(np.median(per_change["curvature"])),
+        "first_reconstruction_s": float(np.median(per_change["eigen"])),
+        "reconstruction_s": float(np.median(per_change["last eigen"])),
+        "reconstruction_best_s": float(np.min(per_change["last eigen"])),
         "k_change_ms": 1000 * float(np.median(times[:len(jumps)])),
         "k_change_max_ms": 1000 * float(np.max(times[:len(jumps)])),
         "k_drag_ms": 1000 * float(np.median(times[len(jumps):])),
@@ -129,16 +139,18 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--densities", default="20081,45225")
     ap.add_argument("--kmax", type=int, default=300)
+    ap.add_argument("--changes", type=int, default=3)
     args = ap.parse_args()
     app = QApplication.instance() or QApplication([])
     print("| vertices | modes | worst GUI stall ms | curvature shown s | first modes shown s "
-          "| all modes shown s | k jump ms (median / max) | k drag ms (median / max) "
-          "| worst stall during k changes ms |")
+          "| all modes shown s (median / best) | k jump ms (median / max) "
+          "| k drag ms (median / max) | worst stall during k changes ms |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for d in (int(x) for x in args.densities.split(",")):
-        r = measure(app, d, args.kmax)
+        r = measure(app, d, args.kmax, args.changes)
         print(f"| {d:,} | {args.kmax} | {r['max_gap_ms']:.0f} | {r['curvature_s']:.2f} | "
-              f"{r['first_reconstruction_s']:.2f} | {r['reconstruction_s']:.2f} | "
+              f"{r['first_reconstruction_s']:.2f} | {r['reconstruction_s']:.2f} / "
+              f"{r['reconstruction_best_s']:.2f} | "
               f"{r['k_change_ms']:.0f} / "
               f"{r['k_change_max_ms']:.0f} | {r['k_drag_ms']:.0f} / {r['k_drag_max_ms']:.0f} "
               f"| {r['k_gap_ms']:.0f} |", flush=True)
