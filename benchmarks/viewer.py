@@ -1,11 +1,20 @@
 """Viewer latency: GUI-thread stalls during a geometry change, time to curvature and to
 reconstruction, and the cost of a k change. Needs a display (run under xvfb-run).
 
-    xvfb-run -a python benchmarks/viewer.py [--densities 20081,45225] [--kmax 300] [--changes 3]
+    xvfb-run -a python benchmarks/viewer.py [--densities 20081,45225] [--kmax 300] \
+        [--changes 3] [--reference arpack|none]
 
 Prints one table; nothing here is asserted (the machine is shared and noisy). The times
 of a geometry change are the medians of ``--changes`` changes (and the best, for the
 reconstruction).
+
+The machine's speed moves 2–3× within an hour, so a latency in seconds says little
+alone. ``--reference arpack`` (the default) also times scipy's ``eigsh`` (shift-invert,
+the method of the paper and of LaPy, ``lbcore``'s ``arpack`` solver) on the same
+surface in the same run, once just before the window's changes and once just after,
+and prints the reconstruction time over it. Issue #5 asked for 2 s at 20,081 vertices
+and 5 s at 45,225 on a machine where that ``eigsh`` took "about 6 s" and "about
+16 s": ratios of 0.33 and 0.31.
 """
 
 from __future__ import annotations
@@ -20,7 +29,23 @@ from PySide6.QtWidgets import QApplication
 
 from app.state import ViewerState
 from app.window import MainWindow
+from lbcore.analysis import build_surface
+from lbcore.eigensolver import solve_eigenbasis
 from lbcore.mesh import grid_for_density
+from lbcore.operators import assemble
+
+#: Issue #5's targets and the ``eigsh`` times it quoted for this machine, s.
+TARGETS = {20081: (2.0, 6.0), 45225: (5.0, 16.0)}
+
+
+def reference_seconds(state: ViewerState, solver: str = "arpack") -> float:
+    """Seconds ``solver`` takes for ``state.kmax`` modes of ``state``'s surface."""
+    s = state.settings()
+    surface = build_surface(s)
+    ops = assemble(surface.vertices, surface.faces, s.boundary)
+    t0 = time.perf_counter()
+    solve_eigenbasis(ops, min(state.kmax, surface.n_vertices - 1), solver, seed=s.seed)
+    return time.perf_counter() - t0
 
 
 def wait_for(app, predicate, timeout_s=600.0):
@@ -42,8 +67,10 @@ def wait_for(app, predicate, timeout_s=600.0):
         heartbeat.stop()
 
 
-def measure(app, density: int, kmax: int, changes: int = 1) -> dict[str, float]:
-    w = MainWindow(replace(ViewerState(), grid=grid_for_density(density), kmax=kmax, k=100))
+def measure(app, density: int, kmax: int, changes: int = 1,
+            reference: str = "arpack") -> dict[str, float]:
+    state = replace(ViewerState(), grid=grid_for_density(density), kmax=kmax, k=100)
+    w = MainWindow(state)
     w.resize(1600, 1000)
     w.show()
     done = {"n": 0}
@@ -73,6 +100,8 @@ def measure(app, density: int, kmax: int, changes: int = 1) -> dict[str, float]:
     # ``changes`` geometry changes one after the other (h0 0.30, 0.25, 0.30, …), each
     # timed from the slider's move; the medians are reported, and the best.
     per_change: dict[str, list[float]] = {"curvature": [], "eigen": [], "last eigen": []}
+    moved = replace(state, params=replace(state.params, h0=0.3))  # what the changes show
+    refs = [reference_seconds(moved, reference)] if reference != "none" else []
     for i in range(changes):
         stamps.clear()
         t0 = time.perf_counter()
@@ -81,6 +110,8 @@ def measure(app, density: int, kmax: int, changes: int = 1) -> dict[str, float]:
         for key, values in per_change.items():
             values.append(stamps[key] - t0)
     timer.stop()
+    if refs:
+        refs.append(reference_seconds(moved, reference))
     geometry_gaps = list(gaps)
     # k changes: from the slider's move to view (d) rendered with the new k, and the
     # longest gap of the 10 ms timer meanwhile (the marker is moved in a later turn)
@@ -132,6 +163,8 @@ def measure(app, density: int, kmax: int, changes: int = 1) -> dict[str, float]:
         "k_change_max_ms": 1000 * float(np.max(times[:len(jumps)])),
         "k_drag_ms": 1000 * float(np.median(times[len(jumps):])),
         "k_drag_max_ms": 1000 * float(np.max(times[len(jumps):])),
+        "reference_s": float(np.mean(refs)) if refs else float("nan"),
+        "reference_spread_s": float(np.ptp(refs)) if refs else float("nan"),
     }
 
 
@@ -140,20 +173,27 @@ def main() -> None:
     ap.add_argument("--densities", default="20081,45225")
     ap.add_argument("--kmax", type=int, default=300)
     ap.add_argument("--changes", type=int, default=3)
+    ap.add_argument("--reference", choices=("arpack", "block", "none"), default="arpack",
+                    help="solver timed on the same surface before and after (none: skip)")
     args = ap.parse_args()
     app = QApplication.instance() or QApplication([])
     print("| vertices | modes | worst GUI stall ms | curvature shown s | first modes shown s "
           "| all modes shown s (median / best) | k jump ms (median / max) "
-          "| k drag ms (median / max) | worst stall during k changes ms |")
-    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+          "| k drag ms (median / max) | worst stall during k changes ms "
+          f"| {args.reference} s (before / after mean, spread) | all modes / {args.reference} "
+          "| issue's ratio |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for d in (int(x) for x in args.densities.split(",")):
-        r = measure(app, d, args.kmax, args.changes)
+        r = measure(app, d, args.kmax, args.changes, args.reference)
+        goal, quoted = TARGETS.get(d, (float("nan"), float("nan")))
         print(f"| {d:,} | {args.kmax} | {r['max_gap_ms']:.0f} | {r['curvature_s']:.2f} | "
               f"{r['first_reconstruction_s']:.2f} | {r['reconstruction_s']:.2f} / "
               f"{r['reconstruction_best_s']:.2f} | "
               f"{r['k_change_ms']:.0f} / "
               f"{r['k_change_max_ms']:.0f} | {r['k_drag_ms']:.0f} / {r['k_drag_max_ms']:.0f} "
-              f"| {r['k_gap_ms']:.0f} |", flush=True)
+              f"| {r['k_gap_ms']:.0f} | {r['reference_s']:.2f} ({r['reference_spread_s']:.2f}) "
+              f"| {r['reconstruction_s'] / r['reference_s']:.3f} | {goal / quoted:.3f} |",
+              flush=True)
 
 
 if __name__ == "__main__":

@@ -159,15 +159,17 @@ def _next_top(k: int, area: float, top: float, counted: int, target: float,
 
 
 def _cuts(pencil: _Pencil, k: int, area: float, slices: int, first: float,
-          top: float | None = None, spare: list | None = None
-          ) -> tuple[np.ndarray, np.ndarray]:
+          top: float | None = None, spare: list | None = None,
+          inner: tuple[float, ...] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Slice boundaries and the eigenvalue counts below them; the last count is ≥ k.
 
     ``first`` is the first inner cut (chosen before, so that slice 0 can start
     while this runs); the top cut is searched for (from ``top`` if given, say the
-    last solve's on this mesh, else from Weyl's law), the others follow it. The
-    factorisation used is appended to ``spare``, for a slice to refactorise (its
-    analysis done: 20 ms of 47 at 20,081, 47 of 117 at 45,225).
+    last solve's on this mesh, else from Weyl's law), the others follow it, or are
+    ``inner`` (all ``slices − 1`` of them, ascending, the first being ``first``)
+    where those lie below the top. The factorisation used is appended to ``spare``,
+    for a slice to refactorise (its analysis done: 20 ms of 47 at 20,081, 47 of 117
+    at 45,225).
     """
     upper = top or _weyl(k, area)
     spacing = _weyl(k, area) / k
@@ -182,6 +184,8 @@ def _cuts(pencil: _Pencil, k: int, area: float, slices: int, first: float,
     else:
         raise RuntimeError(f"no cut found with {k} to {k + slack} eigenvalues below it")
     cuts = np.concatenate([[-1.0 / area], upper * _fractions(slices)])
+    if inner is not None and len(inner) == slices - 1 and max(inner, default=0) < upper:
+        cuts[1:-1] = inner
     if slices > 1 and first < upper:
         cuts[1] = first
     counts = np.zeros(slices + 1, dtype=int)  # C is positive semidefinite: none below -1/area
@@ -199,8 +203,9 @@ class _Memory:
 
     The viewer solves again on the same mesh at every slider move: its METIS
     ordering depends only on the sparsity pattern, and last time's cuts are good
-    first guesses (one factorisation confirms the top cut instead of three or four).
-    Keyed by a digest of the pattern; the last few meshes.
+    first guesses (one factorisation confirms the top cut instead of three or four),
+    moved so that the slices end together (:func:`_balanced_counts`). Keyed by a
+    digest of the pattern; the last few meshes.
     """
 
     def __init__(self, size: int = 4) -> None:
@@ -231,6 +236,67 @@ class _Memory:
 
 
 _memory = _Memory()
+
+
+def _balanced_counts(counts: np.ndarray, finished: np.ndarray, solves: np.ndarray,
+                     damping: float = 0.3, dead_band: float = 0.05) -> np.ndarray:
+    """Where the inner cuts should fall next time (as counts) so the slices end together.
+
+    A slice needs about one Krylov vector more for each pair more (its basis is its
+    pairs plus a fixed overhead), and each of its vectors took ``finished / solves``
+    seconds this time (its start-up included). So a slice that ended ``Δt`` after the
+    mean gives up ``Δt / rate`` pairs to its neighbours — ``damping`` of that, since
+    the times are noisy and a slice's Krylov size moves in steps of a few blocks
+    (its convergence checks). Slices whose ends lie within ``dead_band`` of the
+    longest time of each other are left as they are: so much is noise (the same cut
+    on a new noise draw needs ± 8–16 solves).
+
+    Parameters
+    ----------
+    counts : ndarray, shape (s + 1,)
+        Eigenvalues below each cut this time (``counts[0] = 0``).
+    finished : ndarray, shape (s,)
+        When each slice ended, seconds from the start of the solve (one thread each).
+    solves : ndarray, shape (s,)
+        Krylov vectors each slice needed.
+
+    Returns
+    -------
+    ndarray, shape (s + 1,)
+        The counts to cut at; the ends are unchanged, and no inner cut moves by more
+        than a fifth of a slice (nor past its neighbours).
+    """
+    counts = np.asarray(counts, dtype=int)
+    finished = np.asarray(finished, dtype=float)
+    if finished.max() - finished.min() <= dead_band * finished.max():
+        return counts.copy()
+    rate = finished / np.maximum(np.asarray(solves, dtype=float), 1.0)
+    change = damping * (finished.mean() - finished) / rate  # pairs each slice should gain
+    change -= change.mean()  # the total stays
+    pairs = np.diff(counts).astype(float)
+    limit = 0.2 * pairs.mean()
+    out = counts.copy()
+    for i in range(1, len(counts) - 1):
+        moved = float(np.clip(np.sum(change[:i]), -limit, limit))
+        out[i] = counts[i] + int(round(moved))
+    out[1:-1] = np.maximum.accumulate(np.clip(out[1:-1], 1, counts[-1] - 1))
+    return out
+
+
+def _cut_at(lam: np.ndarray, count: int) -> tuple[float, int]:
+    """A cut with about ``count`` of the ascending ``lam`` below it, in the widest gap near.
+
+    Returns the cut and how many of ``lam`` lie below it (``count`` ± 1).
+
+    The middle of the widest of the gaps after pairs ``count − 2 … count`` (the
+    spectrum of a nearly round cornea comes in close pairs: a cut between the two of
+    a pair would leave a slice's edge pair next to its twin).
+    """
+    lo = max(1, count - 1)
+    hi = min(len(lam) - 1, count + 1)
+    gaps = lam[lo:hi + 1] - lam[lo - 1:hi]
+    i = lo + int(np.argmax(gaps))
+    return float(0.5 * (lam[i - 1] + lam[i])), i
 
 
 Bounds = tuple[float, float, int]
@@ -298,6 +364,12 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
         return lam, phi, solves, residuals(stiffness, mass, lam, phi)
     assert last is not None
     raise last
+
+
+def _timed(fn: Callable, *args):
+    """``fn(*args)`` and when it returned (``time.perf_counter``)."""
+    result = fn(*args)
+    return result, time.perf_counter()
 
 
 #: Pairs on each side of a cut that :func:`_mend_cut` solves again.
@@ -429,8 +501,11 @@ def sliced_eigenpairs(
     seen = known_mesh.get(("cuts", int(k), s))
     # Slice 0 starts at once on a cut from Weyl's law (or last time's, same mesh) while
     # another thread counts the inertias (its count is needed only at its first check).
-    first = seen[0] if seen else _weyl(int(k), area) * _fractions(s)[0]
-    guess = (-1.0 / area, first, int(k * _fractions(s)[0]))
+    if seen:
+        first, first_count = seen["inner"][0], seen["first_count"]
+    else:
+        first, first_count = _weyl(int(k), area) * _fractions(s)[0], int(k * _fractions(s)[0])
+    guess = (-1.0 / area, first, first_count)
     solves: list[int] = []
     halt = threading.Event()
     basis: list[np.ndarray] = []  # the slices write their eigenvectors side by side here
@@ -461,7 +536,8 @@ def sliced_eigenpairs(
             ThreadPoolExecutor(threads, thread_name_prefix="lbcore-slice") as pool:
         spare: list[mkl.SymmetricFactor] = []  # the cuts' factorisation, for slice 1
         planned = pool.submit(_cuts, pencil, int(k), area, s, first,
-                              seen[1] if seen else None, spare)
+                              seen["top"] if seen else None, spare,
+                              seen["inner"] if seen else None)
         if threads == 1:
             planned.result()
 
@@ -469,14 +545,16 @@ def sliced_eigenpairs(
             cuts, counts = planned.result()
             return float(cuts[i]), float(cuts[i + 1]), int(counts[i + 1] - counts[i])
 
-        futures = [pool.submit(_solve_slice, pencil, stiffness, mass, root, guess,
+        futures = [pool.submit(_timed, _solve_slice, pencil, stiffness, mass, root, guess,
                                lambda: bounds(0), known,
                                block, tol, seed, halted, True, lambda c: columns(0, c))]
         cuts, counts = planned.result()
-        _memory.put(key, {("cuts", int(k), s): (float(cuts[1]), float(cuts[-1]))})
+        remember = {"inner": tuple(float(c) for c in cuts[1:-1]), "top": float(cuts[-1]),
+                    "first_count": int(counts[1])}
+        _memory.put(key, {("cuts", int(k), s): remember})
         log.debug("slicing: cuts %s, counts %s, %d threads, %.3f s", np.round(cuts, 4),
                   counts, threads, time.perf_counter() - t0)
-        futures += [pool.submit(_solve_slice, pencil, stiffness, mass, root, bounds(i),
+        futures += [pool.submit(_timed, _solve_slice, pencil, stiffness, mass, root, bounds(i),
                                 lambda i=i: bounds(i), None, block, tol, seed + 7919 * i,
                                 halted, False, lambda c, i=i: columns(i, c),
                                 spare.pop() if spare else None)
@@ -484,12 +562,13 @@ def sliced_eigenpairs(
         done_ids = [0] + [i for i in range(1, s) if counts[i + 1] > counts[i]]
         total = int(counts[-1])
         lam_all, res_all = np.zeros(total), np.zeros(total)
+        finished = np.zeros(len(futures))
         try:
             for j, (i, future) in enumerate(zip(done_ids, futures, strict=True)):
-                lam, _, used, res = future.result()
+                (lam, _, used, res), end = future.result()
+                finished[j] = end - t0
                 lo, hi = int(counts[i]), int(counts[i + 1])
-                log.debug("slicing: slice %d done at %.3f s (%d solves)", i,
-                          time.perf_counter() - t0, used)
+                log.debug("slicing: slice %d done at %.3f s (%d solves)", i, finished[j], used)
                 lam_all[lo:hi], res_all[lo:hi] = lam, res
                 solves.append(used)
                 if j:  # the cut below this slice, now that both sides are done
@@ -511,4 +590,11 @@ def sliced_eigenpairs(
     lam, phi, res = lam_all[:k], basis[0][:, :k], res_all[:k]
     if n and phi.shape[1] != k:
         raise RuntimeError(f"slicing found {phi.shape[1]} of {k} eigenpairs")
+    if s > 1 and threads == s and len(done_ids) == s:  # one thread a slice: even them out
+        target = _balanced_counts(counts, finished, np.array(solves))
+        placed = [_cut_at(lam_all, int(c)) for c in target[1:-1]]
+        inner = tuple(cut for cut, _ in placed)
+        if all(np.diff(inner) > 0):
+            remember.update(inner=inner, first_count=placed[0][1])
+            _memory.put(key, {("cuts", int(k), s): remember})
     return lam, phi, SliceReport(cuts, counts, np.array(solves), res)

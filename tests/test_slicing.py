@@ -235,7 +235,11 @@ def test_a_second_solve_on_the_same_mesh_reuses_what_it_can_and_is_as_exact():
         assert list(report.counts) == [int(np.count_nonzero(dense_all < t)) for t in report.cuts]
         answers.append(vals)
         memory = slicing._memory.get(slicing._Memory.key(slicing._Pencil(c, m)))
-        assert memory["ordering"].shape == (len(m),) and ("cuts", 70, 2) in memory
+        assert memory["ordering"].shape == (len(m),)
+        remembered = memory[("cuts", 70, 2)]
+        assert remembered["top"] == report.cuts[-1] and len(remembered["inner"]) == 1
+        # the next solve starts slice 0 on the remembered cut, between two eigenvalues
+        assert np.count_nonzero(vals < remembered["inner"][0]) == remembered["first_count"]
     assert np.abs(answers[0] - answers[1]).max() > 1e-6  # the geometry did change
 
 
@@ -301,3 +305,31 @@ def test_krylov_basis_with_late_sweeps_is_orthonormal_and_projects_exactly(steps
     y = kry.vectors(s)
     true = np.linalg.norm(t @ y - y * theta_r, axis=0)
     np.testing.assert_allclose(res, true, rtol=1e-6, atol=1e-12 * np.abs(theta).max())
+
+
+def test_the_cuts_move_so_that_the_slices_end_together():
+    counts = np.array([0, 177, 301])
+    # The upper slice ended 0.3 s later at ~7 ms a vector: slice 0 takes over pairs.
+    moved = slicing._balanced_counts(counts, np.array([2.7, 3.0]), np.array([400, 416]))
+    rate = np.array([2.7 / 400, 3.0 / 416])
+    expected = 177 + round(0.3 * (0.15 / rate[0] + 0.15 / rate[1]) / 2)
+    assert moved[0] == 0 and moved[-1] == 301 and moved[1] == expected > 177
+    # the other way round, moved as far
+    back = slicing._balanced_counts(counts, np.array([3.0, 2.7]), np.array([416, 400]))
+    assert back[1] == 177 - (expected - 177)
+    # within the noise (5 % of the time): left alone; never more than a fifth of a slice
+    assert list(slicing._balanced_counts(counts, np.array([2.9, 3.0]), np.array([400, 416]))
+                ) == [0, 177, 301]
+    far = slicing._balanced_counts(counts, np.array([1.0, 9.0]), np.array([400, 416]))
+    assert far[1] == 177 + round(0.2 * 150.5)
+    # four slices: the total stays, the cuts stay in order, the slowest gives up pairs
+    four = slicing._balanced_counts(np.array([0, 80, 155, 228, 301]),
+                                    np.array([2.0, 2.0, 2.6, 2.0]), np.array([300] * 4))
+    assert four[0] == 0 and four[-1] == 301 and np.all(np.diff(four) > 0)
+    assert four[3] - four[2] < 228 - 155 and four[2] > 155 and four[3] < 228
+
+
+def test_a_remembered_cut_falls_in_the_widest_gap_near_its_count():
+    lam = np.array([0.0, 1.0, 1.1, 2.0, 2.05, 3.0, 4.0])  # close pairs (1, 1.1), (2, 2.05)
+    assert slicing._cut_at(lam, 2) == (pytest.approx(0.5), 1)  # gaps 1, 0.1, 0.9
+    assert slicing._cut_at(lam, 4) == (pytest.approx(2.525), 5)  # gaps 0.9, 0.05, 0.95
