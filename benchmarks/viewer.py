@@ -96,12 +96,14 @@ def measure(app, density: int, kmax: int, changes: int = 1,
         stamps[f"last {kind}"] = time.perf_counter()
 
     w.runner.result.connect(stamp)
+    moved = replace(state, params=replace(state.params, h0=0.3))  # what the changes show
+    refs = [reference_seconds(moved, reference)] if reference != "none" else []
+    gaps.clear()
+    last["t"] = clock.elapsed()
     timer.start()
     # ``changes`` geometry changes one after the other (h0 0.30, 0.25, 0.30, …), each
     # timed from the slider's move; the medians are reported, and the best.
     per_change: dict[str, list[float]] = {"curvature": [], "eigen": [], "last eigen": []}
-    moved = replace(state, params=replace(state.params, h0=0.3))  # what the changes show
-    refs = [reference_seconds(moved, reference)] if reference != "none" else []
     for i in range(changes):
         stamps.clear()
         t0 = time.perf_counter()
