@@ -8,9 +8,9 @@ builds one Krylov basis block by block: every block of ``b`` vectors comes from
 matrix products (classical Gram–Schmidt, repeated where it lost much), and the
 Rayleigh–Ritz step works on the small projected matrix. The basis grows until the
 wanted Ritz pairs have converged. Those products stream the whole basis from
-memory, which sets their speed; every other block is therefore swept one step
-late, together with the next (:meth:`_Krylov.extend`): half the streaming, the
-same round-off orthogonality (11–15 % off a 20,081-vertex slice).
+memory, which sets their speed (8 or 32 columns at once cost the same); so blocks
+are swept :data:`LAG` steps late, several at once (:meth:`_Krylov.extend`): a
+third of the streaming, the same round-off orthogonality.
 
 Two ways to say which pairs are wanted:
 
@@ -131,17 +131,44 @@ def _orthonormal_block(w: np.ndarray, basis: np.ndarray, rng: np.random.Generato
     return q, r
 
 
+def _rows_to_new_basis(m: np.ndarray, c0: int, g_p: np.ndarray, r: np.ndarray) -> None:
+    """Coefficients ``m`` on ``[Q, X]`` rewritten, in place, on ``[Q, q]``: ``X = Q g_p + q r``.
+
+    ``m`` has shape (c0 + p, …): rows ``[0, c0)`` on the clean ``Q``, the next ``p``
+    on the provisional ``X`` (``g_p`` (c0, p), ``r`` (p, p) upper triangular).
+    """
+    p = r.shape[0]
+    tail = m[c0:c0 + p].copy()
+    m[:c0] += g_p @ tail
+    m[c0:c0 + p] = r @ tail
+
+
+#: Blocks left provisional between two sweeps of the basis (see :meth:`_Krylov.extend`).
+#: 1 sweeps every other step, 2 every third: at 45,225 vertices a sweep of 8 to 32
+#: columns takes the same 45–60 ms (one core), and 2 took 6 % less CPU than 1 and
+#: 8–17 % less time (4 of 4, side by side); 3 no less time again. The loss of
+#: orthogonality of a provisional block grows ~10³× a step from round-off, so a long
+#: lag would need sweeps repeated.
+LAG = 2
+
+
 class _Krylov:
     """A growing orthonormal block Krylov basis and its projected matrix.
 
     Columns ``[0, p0)`` hold known eigenvectors (deflated exactly: the Krylov
     part is kept orthogonal to them and the Rayleigh–Ritz step leaves them out).
+    Columns ``[0, clean)`` are orthonormal to round-off; the blocks after them are
+    *provisional* (orthonormal to their neighbours only) until the next sweep. At
+    every moment ``T V[:, :done] = V[:, :cur] H[:cur, :done]`` holds to round-off for
+    the basis ``V`` as it is, whatever its orthogonality: a sweep is a change of basis
+    ``V = V' S⁻¹`` (``S`` upper triangular), under which ``H`` becomes ``S⁻¹ H S``.
     """
 
     def __init__(self, apply: Callable[[np.ndarray], np.ndarray], n: int, block: int,
                  capacity: int, seed: int, known: tuple[np.ndarray, np.ndarray] | None,
-                 products: Products) -> None:
+                 products: Products, lag: int | None = None) -> None:
         self.apply, self.n, self.b, self.products = apply, n, int(block), products
+        self.lag = LAG if lag is None else int(lag)
         self.rng = np.random.default_rng(seed)
         self.known_theta = np.zeros(0) if known is None else np.asarray(known[0], float)
         self.p0 = len(self.known_theta)
@@ -157,12 +184,17 @@ class _Krylov:
         self.basis[:, self.p0:self.p0 + self.b] = q
         self.cur = self.p0 + self.b  # columns in the basis
         self.done = self.p0  # columns T has been applied to
-        self.provisional = False  # whether the newest block awaits its sweep
+        self.clean = self.cur  # columns orthonormal to round-off
 
     @property
     def size(self) -> int:
         """Krylov vectors ``T`` has been applied to (= linear solves)."""
         return self.done - self.p0
+
+    @property
+    def provisional(self) -> bool:
+        """Whether blocks await their sweep."""
+        return self.clean < self.cur
 
     def _project_out(self, w: np.ndarray, a: np.ndarray) -> np.ndarray:
         h = self.products.at_b(a, w)
@@ -172,104 +204,98 @@ class _Krylov:
     def extend(self) -> None:
         """Apply ``T`` to the newest block and orthonormalise the result.
 
-        Every other block is orthogonalised against the whole basis one step late:
-        a step either sweeps the basis (two products that stream all of it, the cost
-        that dominates) for the block ``T`` was just applied to *and* the new one at
-        once, or only orthogonalises the new block against the two latest blocks
-        (the Lanczos recurrence) and leaves it *provisional*. So the basis is
-        streamed half as often; its blocks still reach round-off orthogonality
-        (see :meth:`_settle`). ``T`` is applied to a provisional block before it is
-        cleaned: ``T (x − Q h) = T x − Q (H h)`` with ``H = Qᵀ T Q`` already known,
-        so the projected matrix is corrected exactly, not to first order.
+        The products that orthogonalise against the whole basis stream all of it
+        from memory, the cost that dominates; so most steps leave the new block
+        *provisional* — orthogonal to the two latest blocks only (the Lanczos
+        recurrence) — and every ``lag + 1``-th step sweeps the provisional blocks
+        and the new one against the clean basis at once, in the same two products
+        (the same bytes read; ``lag = 0`` sweeps every block at once). ``T`` has
+        then been applied to provisional blocks that were not clean: the basis
+        change of the sweep corrects ``H`` exactly (``T (x − Q g) = T x − Q (H g)``),
+        not to first order.
         """
         b, p0 = self.b, self.p0
-        newest = slice(self.done, self.done + b)
-        x = self.basis[:, newest]
+        x = self.basis[:, self.done:self.cur]
         w = np.asfortranarray(self.apply(x))
         applied, self.done = self.done, self.done + b
         recent = slice(max(p0, applied - b), self.cur)  # the two latest blocks
         h = np.zeros((self.cur, b))
-        if not self.provisional:
+        c0 = self.clean
+        pn = self.cur - c0  # provisional columns, x among them
+        if pn < self.lag * b:
             # The recurrence only, twice (cheap: 2b columns); known pairs too.
             for _ in range(2):
                 h[recent] += self._project_out(w, self.basis[:, recent])
             if p0:
                 h[:p0] += self._project_out(w, self.basis[:, :p0])
-            self._append(w, h, applied, np.eye(b))
-            self.provisional = True
+            self._append(w, h, applied)
             return
-        local = self._project_out(w, self.basis[:, recent])
-        norm_before = np.linalg.norm(w, axis=0)
-        h_q, r2, g_w = self._settle(w)  # x is clean now, w swept with it
-        # Coefficients of T x on the clean basis: x = q r2 + Q h_q, so the part of
-        # ``local`` along x's columns goes to q's rows (· r2) and the older ones (· h_q).
-        h[:applied] = g_w
-        h[recent.start:applied] += local[:applied - recent.start]
-        along_x = local[applied - recent.start:]
-        h[:applied] += h_q @ along_x
-        h[applied:self.cur] += r2 @ along_x
         h[recent] += self._project_out(w, self.basis[:, recent])
+        norm_before = np.linalg.norm(w, axis=0)
+        if pn:
+            swept = np.empty((self.n, pn + b), order="F")
+            swept[:, :pn] = self.basis[:, c0:self.cur]
+            swept[:, pn:] = w
+            w = swept[:, pn:]
+        else:
+            swept = w
+        g = self._project_out(swept, self.basis[:, :c0])  # provisional blocks and w at once
+        h[:c0] += g[:, pn:]
+        if pn:
+            g_p = g[:, :pn]
+            q, r = _orthonormal_block(swept[:, :pn], self.basis[:, :c0], self.rng,
+                                      self.products)
+            self.basis[:, c0:self.cur] = q
+            _rows_to_new_basis(h, c0, g_p, r)
+            _rows_to_new_basis(self.proj[:self.cur, :applied], c0, g_p, r)
+        near = slice(min(c0, recent.start), self.cur)  # the swept blocks and the recent ones
+        h[near] += self._project_out(w, self.basis[:, near])
         if np.any(np.linalg.norm(w, axis=0) < 0.5 * norm_before):  # twice is enough
             h += self._project_out(w, self.basis[:, :self.cur])
-        # T q = (T x − T Q h_q) r2⁻¹, and T Q h_q = Q (proj h_q) (known pairs: θ h_q).
-        image = self.proj[:self.cur, p0:applied] @ h_q[p0:]
-        image[:p0] += self.known_theta[:, None] * h_q[:p0]
-        inv_r2 = sla.solve_triangular(r2, np.eye(b), lower=False, check_finite=False)
-        self._append(w, (h - image) @ inv_r2, applied, inv_r2)
+        self._append(w, h, applied)
+        if pn:
+            self._columns_to_new_basis(c0, g_p, r, self.done)
+        self.clean = self.cur
 
-    def _append(self, w: np.ndarray, h: np.ndarray, applied: int, right: np.ndarray) -> None:
-        """Store ``h`` as the image's coefficients and ``w``'s orthonormal block after them.
-
-        ``right`` multiplies the new coupling block (``w = q r`` is the residual of
-        ``T x``, and the image is of ``x · right``).
-        """
+    def _append(self, w: np.ndarray, h: np.ndarray, applied: int) -> None:
+        """Store ``h`` as the image's coefficients and ``w``'s orthonormal block after them."""
         b = self.b
         self.proj[:self.cur, applied:self.done] = h
         q, r = _orthonormal_block(w, self.basis[:, :self.cur], self.rng, self.products)
         self.basis[:, self.cur:self.cur + b] = q
-        self.proj[self.cur:self.cur + b, applied:self.done] = r @ right
+        self.proj[self.cur:self.cur + b, applied:self.done] = r
         self.cur += b
 
-    def _settle(self, w: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """Orthogonalise the provisional newest block against the basis before it.
+    def _columns_to_new_basis(self, c0: int, g_p: np.ndarray, r: np.ndarray, end: int
+                              ) -> None:
+        """``H``'s columns ``[c0, end)`` for the swept blocks ``q = (x − Q g_p) r⁻¹``.
 
-        With ``w`` (n, b), the same two products sweep it along (it loses its
-        components on the older columns, in place). The newest block ``x`` becomes
-        ``q = (x − Q h_q) r2⁻¹``; the coefficients of the block that generated it
-        are corrected to match (``x`` had the part ``Q h_q`` of that residual).
-
-        Returns
-        -------
-        h_q : ndarray, shape (c, b)
-            ``Qᵀ x`` on the ``c`` columns before ``x``.
-        r2 : ndarray, shape (b, b)
-            Upper triangular, ``x − Q h_q = q r2`` (≈ I).
-        g_w : ndarray, shape (c, b) or None
-            ``Qᵀ w``.
+        ``T q = (T x − T Q g_p) r⁻¹`` and ``T Q g_p = Q (H g_p)`` (known pairs:
+        ``θ g_p``); only the columns ``T`` has been applied to (a leading block of
+        ``r``, which is upper triangular).
         """
-        b = self.b
-        start = self.cur - b
-        newest = slice(start, self.cur)
-        old = self.basis[:, :start]
-        if w is None:
-            pair = np.asfortranarray(self.basis[:, newest])
-        else:
-            pair = np.empty((self.n, 2 * b), order="F")
-            pair[:, :b] = self.basis[:, newest]
-            pair[:, b:] = w
-        g = self._project_out(pair, old)
-        q, r2 = _orthonormal_block(pair[:, :b], old, self.rng, self.products)
-        self.basis[:, newest] = q
-        generator = slice(start - b, start)
-        r_prev = self.proj[newest, generator].copy()
-        self.proj[:start, generator] += g[:, :b] @ r_prev
-        self.proj[newest, generator] = r2 @ r_prev
-        self.provisional = False
-        if w is None:
-            return g[:, :b], r2, None
-        w[...] = pair[:, b:]
-        return g[:, :b], r2, g[:, b:]
+        d = end - c0
+        if d <= 0:
+            return
+        g_d = g_p[:, :d]
+        image = self.proj[:self.cur, self.p0:c0] @ g_d[self.p0:]
+        image[:self.p0] += self.known_theta[:, None] * g_d[:self.p0]
+        inv_r = sla.solve_triangular(r[:d, :d], np.eye(d), lower=False, check_finite=False)
+        self.proj[:self.cur, c0:end] = (self.proj[:self.cur, c0:end] - image) @ inv_r
+
+    def _settle(self) -> None:
+        """Sweep the provisional blocks against the clean basis (before a Ritz step)."""
+        c0 = self.clean
+        pn = self.cur - c0
+        if not pn:
+            return
+        swept = np.asfortranarray(self.basis[:, c0:self.cur])
+        g_p = self._project_out(swept, self.basis[:, :c0])
+        q, r = _orthonormal_block(swept, self.basis[:, :c0], self.rng, self.products)
+        self.basis[:, c0:self.cur] = q
+        _rows_to_new_basis(self.proj[:self.cur, :self.done], c0, g_p, r)
+        self._columns_to_new_basis(c0, g_p, r, self.done)
+        self.clean = self.cur
 
     def ritz(self, subset: tuple[int, int] | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

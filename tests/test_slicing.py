@@ -266,11 +266,13 @@ def test_figure_workers_share_the_cores(monkeypatch):
     assert slicing._workers(None) == 1
 
 
-@pytest.mark.parametrize("steps", [5, 6])
+@pytest.mark.parametrize("steps", [5, 6, 7])
 @pytest.mark.parametrize("with_known", [False, True])
-def test_krylov_basis_with_late_sweeps_is_orthonormal_and_projects_exactly(steps, with_known):
-    # Every other block is swept against the basis one step late, after T was applied
-    # to it. Here each provisional block is given a part 1e-6 along the older columns
+@pytest.mark.parametrize("lag", [0, 1, 2, 3])
+def test_krylov_basis_with_late_sweeps_is_orthonormal_and_projects_exactly(steps, with_known,
+                                                                          lag):
+    # Blocks are swept against the basis ``lag`` steps late, after T was applied to
+    # them. Here each provisional block is given a part 1e-6 along the older columns
     # (the generating coefficients changed to match, so the Lanczos relation holds):
     # the projected matrix must still be Qᵀ T Q to round-off (the correction is exact,
     # not first order), and Q orthonormal, whichever kind of step came last.
@@ -282,10 +284,12 @@ def test_krylov_basis_with_late_sweeps_is_orthonormal_and_projects_exactly(steps
     vecs, _ = np.linalg.qr(rng.standard_normal((n, n)))
     t = (vecs * theta) @ vecs.T
     known = (theta[:1], vecs[:, :1].copy()) if with_known else None  # deflated exactly
-    kry = _Krylov(lambda x: t @ x, n, 8, 200, 0, known, NUMPY_PRODUCTS)
+    kry = _Krylov(lambda x: t @ x, n, 8, 200, 0, known, NUMPY_PRODUCTS, lag=lag)
     b = kry.b
+    provisional = 0
     for _ in range(steps):
         kry.extend()
+        provisional = max(provisional, (kry.cur - kry.clean) // b)
         if kry.provisional:
             start = kry.cur - b
             c = 1e-6 * rng.standard_normal((start, b))
@@ -293,7 +297,8 @@ def test_krylov_basis_with_late_sweeps_is_orthonormal_and_projects_exactly(steps
             r = kry.proj[start:kry.cur, gen]
             kry.basis[:, start:kry.cur] += kry.basis[:, :start] @ c
             kry.proj[:start, gen] -= c @ r
-    theta_r, s, res = kry.ritz()  # settles the newest block
+    assert provisional == min(lag, steps)  # as many blocks waited as ``lag`` says
+    theta_r, s, res = kry.ritz()  # settles the newest blocks
     assert not kry.provisional
     q = kry.basis[:, :kry.cur]
     assert np.abs(q.T @ q - np.eye(kry.cur)).max() < 1e-13
