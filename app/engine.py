@@ -161,6 +161,15 @@ def _progressive_eigenbasis(ops, k: int, solver: str, seed: int) -> Iterator:
     yield outcome["basis"]
 
 
+def _warm_up() -> None:
+    from lbcore.jet_kernel import warm_up
+
+    try:
+        warm_up()
+    except Exception:  # noqa: BLE001 - only a head start; the first fit will say what is wrong
+        log.exception("warming up the jet fits failed")
+
+
 def serve(conn) -> None:
     """The engine process: run jobs from ``conn``, send back every stage.
 
@@ -170,6 +179,8 @@ def serve(conn) -> None:
     # It runs at normal priority: since the window renders on a thread of its own it
     # needs little CPU, and at nice 10 (session 2) a geometry change at 20,081
     # vertices took 14.3 s instead of 10.8 s on this shared machine, stalls no shorter.
+    # The compiled jet fits load (~1 s: numba and the cached code) while the window builds.
+    threading.Thread(target=_warm_up, name="warm-up", daemon=True).start()
     pending: Job | None = None
     while True:
         job = pending if pending is not None else conn.recv()

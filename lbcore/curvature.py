@@ -342,13 +342,16 @@ def _fit_jets(
     at: np.ndarray | None = None,
     nbr: np.ndarray | None = None,
     edges: np.ndarray | None = None,
+    compiled: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit height polynomials over ring neighbourhoods in each vertex's tangent frame.
 
     ``at`` picks the vertices to fit (default all, then ``n`` below is their
     number); ``nbr`` passes neighbourhoods already computed for ``rings``, ``edges``
     the mesh's edges; ``chunk`` vertices are fitted at a time (default: by the
-    neighbourhood size).
+    neighbourhood size). The weighted fits run in :mod:`lbcore.jet_kernel` unless
+    ``compiled`` is False (numpy's batched version, the reference the kernel is
+    tested against; the unweighted fits, which also give residuals, always do).
 
     Returns
     -------
@@ -370,9 +373,16 @@ def _fit_jets(
         nbr = _neighbourhoods(faces, len(vertices), rings)
     at = np.arange(len(vertices)) if at is None else np.asarray(at)
     n = len(at)
-    # Vertices fitted at a time: their (9, chunk, m) temporaries stay in the cache
-    # (chunks of 2,048 at 20,081 vertices took 1.3× as long, 45,225: 1.6×).
-    chunk = int(chunk or max(128, 32768 // nbr.shape[1]))
+    compiled = compiled and width is not None
+    if compiled:
+        from .jet_kernel import weighted_jets  # numba: imported (0.3 s) when first needed
+    # Vertices fitted at a time: numpy's (9, chunk, m) temporaries stay in the cache
+    # (chunks of 2,048 at 20,081 vertices took 1.3× as long, 45,225: 1.6×); the
+    # kernel has none, its chunks only share the vertices among the threads.
+    if compiled:
+        chunk = int(chunk or max(256, -(-n // (8 * _WORKERS))))
+    else:
+        chunk = int(chunk or max(128, 32768 // nbr.shape[1]))
     normals = vertex_normals(vertices, faces)
     towards = _first_neighbour_direction(vertices, faces, edges)
     p_count = (degree + 1) * (degree + 2) // 2
@@ -383,6 +393,12 @@ def _fit_jets(
     noise_var = np.full(n, np.nan)
     # Coordinates one array each: gathers and products on (b, m) arrays, no (b, m, 3).
     xyz = np.ascontiguousarray(vertices.T, dtype=float)
+
+    def fit_compiled(start: int) -> None:
+        sel = at[start:start + chunk]
+        e1, e2 = _tangent_frames(normals[sel], towards[sel])
+        derivs[start:start + len(sel)] = weighted_jets(
+            xyz, nbr, sel, normals, e1, e2, scale, width * scale, _EXPONENTS[degree], _RIDGE)
 
     def fit(start: int) -> None:
         sel = at[start:start + chunk]
@@ -431,12 +447,13 @@ def _fit_jets(
     # The chunks are independent and numpy releases the GIL in each step: one
     # thread a core (each writes its own rows, so the result does not depend on it).
     starts = range(0, n, chunk)
+    work = fit_compiled if compiled else fit
     if len(starts) > 1 and _WORKERS > 1:
         with ThreadPoolExecutor(min(_WORKERS, len(starts))) as pool:
-            list(pool.map(fit, starts))
+            list(pool.map(work, starts))
     else:
         for start in starts:
-            fit(start)
+            work(start)
     return derivs, noise_var, (nbr[at] >= 0).sum(axis=1)
 
 

@@ -133,3 +133,40 @@ def test_normal_equations_from_moments_match_the_monomials(degree):
     wbasis = basis * weight[:, None, :]
     np.testing.assert_allclose(gram, wbasis @ basis.transpose(0, 2, 1), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(rhs, wbasis @ w[:, :, None], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("degree, rings", [(2, 2), (3, 3), (4, 5), (5, 4)])
+def test_compiled_jet_fits_match_numpys(degree, rings):
+    # The kernel solves the same normal equations (its sums in another order, Cholesky
+    # instead of LU): the same derivatives to round-off, rim vertices included.
+    import lbcore.curvature as C
+
+    s = model_surface(PRESETS["A"], 40, 80.0, seed=4)
+    v, f = s.vertices, s.faces
+    compiled, _, count = C._fit_jets(v, f, rings, degree, 1.0)
+    reference, _, count_np = C._fit_jets(v, f, rings, degree, 1.0, compiled=False)
+    assert np.array_equal(count, count_np)
+    scale = np.abs(reference).max(axis=0)
+    assert np.abs(compiled - reference).max(axis=0) @ (1 / scale) < 5 * 1e-9
+    k1, h1 = C._graph_curvature(compiled)
+    k2, h2 = C._graph_curvature(reference)
+    np.testing.assert_allclose(k1, k2, rtol=0, atol=1e-10 * np.abs(k2).max())
+    np.testing.assert_allclose(h1, h2, rtol=0, atol=1e-10 * np.abs(h2).max())
+
+
+def test_the_kernels_small_solve_is_numpys_whether_definite_or_not():
+    from lbcore.jet_kernel import _cholesky_solve, _solve
+
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal((15, 15))
+    for a in (x @ x.T + 0.1 * np.eye(15), x + x.T):  # positive definite, then indefinite
+        rhs = rng.standard_normal(15)
+        expected = np.linalg.solve(a, rhs)
+        got, work = rhs.copy(), a.copy()
+        _solve(work, got, 15, np.empty(15))
+        np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-12)
+    # a failed Cholesky leaves the matrix and the right-hand side as they were
+    a, rhs = x + x.T, rng.standard_normal(15)
+    work, b = a.copy(), rhs.copy()
+    assert not _cholesky_solve(work, b, 15, np.empty(15))
+    assert np.array_equal(work, a) and np.array_equal(b, rhs)

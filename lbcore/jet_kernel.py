@@ -1,0 +1,236 @@
+"""The weighted jet fits of :mod:`lbcore.curvature`, compiled (numba), one vertex at a time.
+
+The numpy version builds the normal equations of a few hundred neighbourhoods at a
+time from stacked arrays; its many small array operations hand the GIL back and
+forth, so two threads run it only 1.46× as fast as one (45,225 vertices, 7 rings).
+Here each vertex's neighbourhood is gathered, put in its tangent frame, weighted,
+reduced to its moments and solved in one compiled loop that holds no GIL: the same
+equations (the same moments, the same ridge, LU with partial pivoting as LAPACK's
+``gesv``), summed in another order (``fastmath`` lets the sums run in SIMD lanes),
+so the derivatives agree with numpy's to ~1e-12 relative.
+
+Compiled on first use and cached next to this file (``cache=True``): a few seconds
+once per installation, ~0.1 s to load in a new process.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+__all__ = ["warm_up", "weighted_jets"]
+
+
+@nb.njit(nogil=True, cache=True, fastmath=True)
+def _fit(x, y, z, nbr, sel, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c,
+         ridge_rel, damped, out):  # pragma: no cover - compiled; tested through weighted_jets
+    b = sel.shape[0]
+    m = nbr.shape[1]
+    p = exp_a.shape[0]
+    degree = 0
+    for r in range(p):
+        degree = max(degree, exp_a[r] + exp_c[r])
+    q = 2 * degree + 1
+    wu = np.empty((q, m))  # weight · u^a, one row a power
+    vp = np.empty((q, m))  # v^c
+    uu = np.empty(m)
+    vv = np.empty(m)
+    hw = np.empty(m)  # heights
+    mom = np.zeros((q, q))
+    gram = np.empty((p, p))
+    rhs = np.empty(p)
+    diag = np.empty(p)
+    for j in range(b):
+        i = sel[j]
+        cnt = 0
+        for k in range(m):
+            idx = nbr[i, k]
+            if idx < 0:
+                continue
+            dx = x[idx] - x[i]
+            dy = y[idx] - y[i]
+            dz = z[idx] - z[i]
+            wu[0, cnt] = np.exp(-(dx * dx + dy * dy + dz * dz) * inv_two_s2)
+            uu[cnt] = (dx * e1[j, 0] + dy * e1[j, 1] + dz * e1[j, 2]) * inv_scale
+            vv[cnt] = (dx * e2[j, 0] + dy * e2[j, 1] + dz * e2[j, 2]) * inv_scale
+            hw[cnt] = (dx * normals[i, 0] + dy * normals[i, 1] + dz * normals[i, 2]) * inv_scale
+            cnt += 1
+        # The powers a row at a time (contiguous, in SIMD lanes; a point at a time, the
+        # stores to nine rows took as long as everything else).
+        for k in range(cnt):
+            vp[0, k] = 1.0
+        for a in range(1, q):
+            for k in range(cnt):
+                wu[a, k] = wu[a - 1, k] * uu[k]
+                vp[a, k] = vp[a - 1, k] * vv[k]
+        # Moments Σ weight u^a v^c, a + c ≤ 2·degree: every entry of the Gram matrix is one.
+        for a in range(q):
+            for c in range(q - a):
+                s = 0.0
+                for k in range(cnt):
+                    s += wu[a, k] * vp[c, k]
+                mom[a, c] = s
+        trace = 0.0
+        for r in range(p):
+            a = exp_a[r]
+            c = exp_c[r]
+            s = 0.0
+            for k in range(cnt):
+                s += wu[a, k] * hw[k] * vp[c, k]
+            rhs[r] = s
+            for t in range(p):
+                gram[r, t] = mom[a + exp_a[t], c + exp_c[t]]
+            trace += gram[r, r]
+        ridge = ridge_rel * trace / p
+        for r in range(damped, p):
+            gram[r, r] += ridge
+        _solve(gram, rhs, p, diag)
+        _store(out, j, rhs, inv_scale)
+
+
+@nb.njit(nogil=True, cache=True, fastmath=True)
+def _solve(a, rhs, p, diag):  # pragma: no cover - compiled
+    """``a x = rhs`` for a symmetric ``a`` (p, p), ``x`` into ``rhs``; ``a`` is overwritten.
+
+    Cholesky (half LU's work) where ``a`` is positive definite to round-off, as the
+    normal equations are but for a degenerate neighbourhood; otherwise LU with
+    partial pivoting, as LAPACK's ``gesv`` (numpy's ``solve``) does.
+    """
+    if _cholesky_solve(a, rhs, p, diag):
+        return
+    for col in range(p):
+        piv = col
+        big = abs(a[col, col])
+        for r in range(col + 1, p):
+            if abs(a[r, col]) > big:
+                big = abs(a[r, col])
+                piv = r
+        if piv != col:
+            for t in range(p):
+                tmp = a[col, t]
+                a[col, t] = a[piv, t]
+                a[piv, t] = tmp
+            tmp = rhs[col]
+            rhs[col] = rhs[piv]
+            rhs[piv] = tmp
+        d = a[col, col]
+        for r in range(col + 1, p):
+            f = a[r, col] / d
+            if f != 0.0:
+                for t in range(col + 1, p):
+                    a[r, t] -= f * a[col, t]
+                rhs[r] -= f * rhs[col]
+    for r in range(p - 1, -1, -1):
+        s = rhs[r]
+        for t in range(r + 1, p):
+            s -= a[r, t] * rhs[t]
+        rhs[r] = s / a[r, r]
+
+
+@nb.njit(nogil=True, cache=True, fastmath=True)
+def _store(out, j, coef, inv_scale):  # pragma: no cover - compiled
+    out[j, 0] = coef[1]
+    out[j, 1] = coef[2]
+    out[j, 2] = 2.0 * coef[3] * inv_scale
+    out[j, 3] = coef[4] * inv_scale
+    out[j, 4] = 2.0 * coef[5] * inv_scale
+
+
+@nb.njit(nogil=True, cache=True, fastmath=True)
+def _cholesky_solve(a, rhs, p, diag):  # pragma: no cover - compiled
+    """``a x = rhs`` by Cholesky, ``x`` into ``rhs``; False if ``a`` is not positive definite.
+
+    Reads the lower triangle and the diagonal of the symmetric ``a``, writes the
+    factor ``U`` above the diagonal and its diagonal into ``diag``: on failure the
+    upper triangle is restored from the lower one (``a`` as it was) and ``rhs`` is
+    untouched.
+    """
+    for col in range(p):
+        d = a[col, col]
+        for k in range(col):
+            d -= a[k, col] * a[k, col]
+        if not d > 0.0:
+            for r in range(p):
+                for t in range(r + 1, p):
+                    a[r, t] = a[t, r]
+            return False
+        d = np.sqrt(d)
+        diag[col] = d
+        for r in range(col + 1, p):
+            s = a[r, col]
+            for k in range(col):
+                s -= a[k, col] * a[k, r]
+            a[col, r] = s / d
+    for r in range(p):  # Uᵀ y = rhs
+        s = rhs[r]
+        for k in range(r):
+            s -= a[k, r] * rhs[k]
+        rhs[r] = s / diag[r]
+    for r in range(p - 1, -1, -1):  # U x = y
+        s = rhs[r]
+        for k in range(r + 1, p):
+            s -= a[r, k] * rhs[k]
+        rhs[r] = s / diag[r]
+    return True
+
+
+def weighted_jets(xyz: np.ndarray, nbr: np.ndarray, sel: np.ndarray, normals: np.ndarray,
+                  e1: np.ndarray, e2: np.ndarray, scale: float, sigma: float,
+                  exponents: tuple[np.ndarray, np.ndarray], ridge: float,
+                  damped: int = 6) -> np.ndarray:
+    """Derivatives of Gaussian-weighted height fits at the vertices ``sel``.
+
+    Parameters
+    ----------
+    xyz : ndarray, shape (3, n_vertices)
+        Coordinates, mm, one row each.
+    nbr : ndarray, shape (n_vertices, m)
+        Each vertex's neighbourhood, padded with -1.
+    sel : ndarray, shape (b,)
+        The vertices to fit.
+    normals : ndarray, shape (n_vertices, 3)
+        Unit normals (the height axis).
+    e1, e2 : ndarray, shape (b, 3)
+        Unit tangents of the frames of ``sel``.
+    scale : float
+        Length unit of the fits, mm (rings × mean edge length).
+    sigma : float
+        Standard deviation of the weights, mm.
+    exponents : (ndarray, ndarray), each shape (p,)
+        ``(a, c)`` of the monomials ``u^a v^c``, ordered by total degree.
+    ridge : float
+        Tikhonov weight on the coefficients from ``damped`` on, relative to the
+        mean diagonal of the normal equations.
+
+    Returns
+    -------
+    ndarray, shape (b, 5)
+        ``w_u, w_v, w_uu, w_uv, w_vv`` at each vertex (the second ones in mm⁻¹).
+    """
+    out = np.empty((len(sel), 5))
+    # No copies of the whole-mesh arrays (this runs once a chunk): they are passed as
+    # they are when already contiguous float64 / int64, as _fit_jets makes them.
+    x, y, z = (np.ascontiguousarray(c, dtype=np.float64) for c in xyz)
+    _fit(x, y, z, np.ascontiguousarray(nbr, dtype=np.int64), np.ascontiguousarray(sel, np.int64),
+         np.ascontiguousarray(normals, dtype=np.float64), np.ascontiguousarray(e1, np.float64),
+         np.ascontiguousarray(e2, np.float64), 1.0 / scale, 0.5 / sigma**2,
+         np.ascontiguousarray(exponents[0], np.int64), np.ascontiguousarray(exponents[1], np.int64),
+         float(ridge), int(damped), out)
+    return out
+
+
+def warm_up() -> None:
+    """Load (or compile, the first time) the kernel for the arrays :func:`_fit_jets` passes.
+
+    ~1 s in a new process (numba's import and the cached machine code); the viewer's
+    engine runs this on a thread as it starts, while the window builds itself.
+    """
+    from .curvature import _EXPONENTS, _RIDGE
+
+    rng = np.random.default_rng(0)
+    xyz = rng.standard_normal((3, 40))
+    nbr = np.tile(np.arange(20), (40, 1))
+    nbr.flags.writeable = False  # as the remembered neighbourhoods are
+    normals = np.tile([0.0, 0.0, 1.0], (40, 1))
+    e1, e2 = np.tile([1.0, 0.0, 0.0], (4, 1)), np.tile([0.0, 1.0, 0.0], (4, 1))
+    weighted_jets(xyz, nbr, np.arange(4), normals, e1, e2, 1.0, 1.0, _EXPONENTS[4], _RIDGE)
