@@ -147,8 +147,8 @@ def _rows_to_new_basis(m: np.ndarray, c0: int, g_p: np.ndarray, r: np.ndarray) -
 #: 1 sweeps every other step, 2 every third: at 45,225 vertices a sweep of 8 to 32
 #: columns takes the same 45–60 ms (one core), and 2 took 6 % less CPU than 1 and
 #: 8–17 % less time (4 of 4, side by side); 3 no less time again. The loss of
-#: orthogonality of a provisional block grows ~10³× a step from round-off, so a long
-#: lag would need sweeps repeated.
+#: orthogonality of a provisional block grows ~10³× a step from round-off: a single
+#: sweep still cleans it at 3 (tested with a 1e-6 loss injected), not at any lag.
 LAG = 2
 
 
@@ -404,9 +404,10 @@ def block_lanczos(
     Notes
     -----
     Each new block ``W = T Q_j`` first loses its components along the two
-    latest blocks (the Lanczos recurrence), then is orthogonalised against the
-    whole basis once more, and a third time only where that pass removed much
-    (Kahan–Parlett's "twice is enough"). Convergence is checked by a
+    latest blocks (the Lanczos recurrence); every ``LAG + 1``-th step it is
+    orthogonalised against the whole basis, together with the blocks left
+    provisional since the last such sweep, and once more only where that pass
+    removed much (Kahan–Parlett's "twice is enough"). Convergence is checked by a
     Rayleigh–Ritz step on the projected matrix, at basis sizes extrapolated
     from the rate at which pairs have been converging.
     """
