@@ -374,12 +374,12 @@ def _fit_jets(
     at = np.arange(len(vertices)) if at is None else np.asarray(at)
     n = len(at)
     compiled = compiled and width is not None
-    if compiled:
-        from .jet_kernel import weighted_jets  # numba: imported (0.3 s) when first needed
     # Vertices fitted at a time: numpy's (9, chunk, m) temporaries stay in the cache
     # (chunks of 2,048 at 20,081 vertices took 1.3× as long, 45,225: 1.6×); the
     # kernel has none, its chunks only share the vertices among the threads.
     if compiled:
+        from .jet_kernel import weighted_jets  # numba: imported (0.2 s) when first needed
+
         chunk = int(chunk or max(256, -(-n // (8 * _WORKERS))))
     else:
         chunk = int(chunk or max(128, 32768 // nbr.shape[1]))
