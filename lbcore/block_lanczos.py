@@ -243,11 +243,8 @@ class _Krylov:
         h[:c0] += g[:, pn:]
         if pn:
             g_p = g[:, :pn]
-            q, r = _orthonormal_block(swept[:, :pn], self.basis[:, :c0], self.rng,
-                                      self.products)
-            self.basis[:, c0:self.cur] = q
+            r = self._replace_provisional(swept[:, :pn], g_p, applied)
             _rows_to_new_basis(h, c0, g_p, r)
-            _rows_to_new_basis(self.proj[:self.cur, :applied], c0, g_p, r)
         near = slice(min(c0, recent.start), self.cur)  # the swept blocks and the recent ones
         h[near] += self._project_out(w, self.basis[:, near])
         if np.any(np.linalg.norm(w, axis=0) < 0.5 * norm_before):  # twice is enough
@@ -291,11 +288,23 @@ class _Krylov:
             return
         swept = np.asfortranarray(self.basis[:, c0:self.cur])
         g_p = self._project_out(swept, self.basis[:, :c0])
-        q, r = _orthonormal_block(swept, self.basis[:, :c0], self.rng, self.products)
-        self.basis[:, c0:self.cur] = q
-        _rows_to_new_basis(self.proj[:self.cur, :self.done], c0, g_p, r)
+        r = self._replace_provisional(swept, g_p, self.done)
         self._columns_to_new_basis(c0, g_p, r, self.done)
         self.clean = self.cur
+
+    def _replace_provisional(self, swept: np.ndarray, g_p: np.ndarray, columns: int
+                             ) -> np.ndarray:
+        """Put the swept provisional blocks, orthonormalised, in their place: ``r``.
+
+        ``swept`` (n, p) are the provisional columns ``[clean, cur)`` less their parts
+        ``Q g_p`` on the clean basis; ``swept = q r``, ``q`` replaces them, and the
+        coefficients in ``H``'s first ``columns`` columns are rewritten on ``q``.
+        """
+        c0 = self.clean
+        q, r = _orthonormal_block(swept, self.basis[:, :c0], self.rng, self.products)
+        self.basis[:, c0:self.cur] = q
+        _rows_to_new_basis(self.proj[:self.cur, :columns], c0, g_p, r)
+        return r
 
     def ritz(self, subset: tuple[int, int] | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
