@@ -17,7 +17,7 @@ import numpy as np
 
 from lbcore.analysis import build_surface, field_values
 from lbcore.curvature import estimate_curvature
-from lbcore.eigensolver import Cancelled, solve_eigenbasis
+from lbcore.eigen import Cancelled, solve_eigenbasis
 from lbcore.operators import assemble
 from lbcore.spectral import project, reconstruct
 
@@ -162,7 +162,7 @@ def _progressive_eigenbasis(ops, k: int, solver: str, seed: int) -> Iterator:
 
 
 def _warm_up() -> None:
-    from lbcore.jet_kernel import warm_up
+    from lbcore.curvature.jet_kernel import warm_up
 
     try:
         warm_up()

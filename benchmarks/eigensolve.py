@@ -25,7 +25,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from lbcore.eigensolver import residuals, solve_eigenbasis
+from lbcore.eigen import residuals, solve_eigenbasis
 from lbcore.mesh import grid_for_density
 from lbcore.model import PRESETS
 from lbcore.operators import Operators, assemble

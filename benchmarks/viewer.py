@@ -30,7 +30,7 @@ from PySide6.QtWidgets import QApplication
 from app.state import ViewerState
 from app.window import MainWindow
 from lbcore.analysis import build_surface
-from lbcore.eigensolver import solve_eigenbasis
+from lbcore.eigen import solve_eigenbasis
 from lbcore.mesh import grid_for_density
 from lbcore.operators import assemble
 

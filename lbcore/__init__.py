@@ -6,7 +6,7 @@ public names are re-exported here; each lives in a module named for what it hold
 
 from .analysis import FIELDS, Analysis, Settings, analyze, build_surface, load_npz
 from .curvature import CurvatureEstimate, estimate_curvature
-from .eigensolver import Eigenbasis, solve_eigenbasis
+from .eigen import Eigenbasis, solve_eigenbasis
 from .model import PARAM_NAMES, PRESETS, CorneaParams
 from .operators import Operators, assemble
 from .spectral import dna_distance, reconstruct, shape_dna, spectrum

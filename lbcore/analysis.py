@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .curvature import DEFAULT_METHOD, CurvatureEstimate, estimate_curvature, relative_rms
-from .eigensolver import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
+from .eigen import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
 from .model import PRESETS, CorneaParams
 from .operators import Operators, assemble
 from .spectral import DNA_BANDWIDTH, dna_distance, project, reconstruct, shape_dna

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from .analysis import FIELDS, Settings, analyze, load_npz
 from .curvature import ESTIMATORS
-from .eigensolver import DEFAULT_SOLVER, SOLVERS
+from .eigen import DEFAULT_SOLVER, SOLVERS
 from .mesh import DENSITIES, grid_for_density
 from .model import PARAM_NAMES, PRESETS
 from .operators import BOUNDARY_CONDITIONS
@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _curvature_table(args: argparse.Namespace) -> int:
-    from .accuracy import curvature_table, format_markdown
+    from .paper.accuracy import curvature_table, format_markdown
 
     try:
         grids = [int(g) for g in args.grids.split(",")]
@@ -149,7 +149,7 @@ def _curvature_table(args: argparse.Namespace) -> int:
 
 
 def _figure(args: argparse.Namespace) -> int:
-    from .figures import FigureOptions, make_figures
+    from .paper.figures import FigureOptions, make_figures
 
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")

@@ -102,7 +102,7 @@ def test_jet_options_and_errors():
 
 
 def test_topology_is_remembered_by_content_never_stale():
-    import lbcore.curvature as C
+    import lbcore.curvature.estimators as C
 
     _, faces = disk_mesh(12)
     n = int(faces.max()) + 1
@@ -120,7 +120,7 @@ def test_topology_is_remembered_by_content_never_stale():
 
 @pytest.mark.parametrize("degree", [2, 3, 4, 5])
 def test_normal_equations_from_moments_match_the_monomials(degree):
-    import lbcore.curvature as C
+    import lbcore.curvature.estimators as C
 
     rng = np.random.default_rng(degree)
     u, v, w = rng.uniform(-1.2, 1.2, (3, 50, 40))
@@ -139,7 +139,7 @@ def test_normal_equations_from_moments_match_the_monomials(degree):
 def test_compiled_jet_fits_match_numpys(degree, rings):
     # The kernel solves the same normal equations (its sums in another order, Cholesky
     # instead of LU): the same derivatives to round-off, rim vertices included.
-    import lbcore.curvature as C
+    import lbcore.curvature.estimators as C
 
     s = model_surface(PRESETS["A"], 40, 80.0, seed=4)
     v, f = s.vertices, s.faces
@@ -155,7 +155,7 @@ def test_compiled_jet_fits_match_numpys(degree, rings):
 
 
 def test_the_kernels_small_solve_is_numpys_whether_definite_or_not():
-    from lbcore.jet_kernel import _cholesky_solve, _solve
+    from lbcore.curvature.jet_kernel import _cholesky_solve, _solve
 
     rng = np.random.default_rng(7)
     x = rng.standard_normal((15, 15))

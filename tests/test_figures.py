@@ -8,7 +8,7 @@ import pytest
 from PIL import Image
 
 from lbcore.cli import main
-from lbcore.figures import FigureOptions, make_figures
+from lbcore.paper.figures import FigureOptions, make_figures
 
 
 def read_csv(path):

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from lbcore import mkl
-from lbcore.eigensolver import solve_eigenbasis
+from lbcore.eigen import mkl, solve_eigenbasis
 from lbcore.mesh import disk_mesh
 from lbcore.model import PRESETS
 from lbcore.operators import assemble

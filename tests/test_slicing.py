@@ -1,13 +1,14 @@
-"""Spectrum slicing (lbcore.slicing) on PARDISO's inertia (lbcore.mkl), against LAPACK."""
+"""Spectrum slicing (lbcore.eigen.slicing) on PARDISO's inertia, against LAPACK."""
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from lbcore import eigensolver, mkl, slicing
-from lbcore.block_lanczos import NUMPY_PRODUCTS, interval_lanczos
-from lbcore.eigensolver import residuals, solve_eigenbasis
+from lbcore import eigen as eigensolver
+from lbcore.eigen import mkl, residuals, slicing, solve_eigenbasis
+from lbcore.eigen.block_lanczos import NUMPY_PRODUCTS, interval_lanczos
+from lbcore.eigen.factors import SymmetricFactor, upper_csr
 from lbcore.mesh import disk_mesh
 from lbcore.model import PRESETS
 from lbcore.operators import assemble
@@ -38,7 +39,7 @@ def test_inertia_counts_the_eigenvalues_below_the_shift(ops_b, spectrum_b):
     c, m = ops_b.restricted()
     vals = spectrum_b
     for t in (-0.01, 0.5 * (vals[3] + vals[4]), 7.3, 41.0, 0.5 * (vals[200] + vals[201])):
-        f = mkl.SymmetricFactor(c - t * sp.diags(m))
+        f = SymmetricFactor(c - t * sp.diags(m))
         assert f.negative == int(np.count_nonzero(vals < t))
         assert f.negative + f.positive == len(m)
         assert f.perturbed == 0
@@ -48,12 +49,12 @@ def test_indefinite_solves_are_accurate(ops_b):
     c, m = ops_b.restricted()
     a = (c - 20.0 * sp.diags(m)).tocsc()
     rhs = np.random.default_rng(0).standard_normal((len(m), 9))
-    f = mkl.SymmetricFactor(a)
+    f = SymmetricFactor(a)
     x = f.solve(rhs)
     scale = np.abs(x).max()
     np.testing.assert_allclose(x, sp.linalg.spsolve(a, rhs), atol=1e-10 * scale)
     np.testing.assert_allclose(f.solve(rhs[:, 3]), x[:, 3], atol=1e-12 * scale)
-    g = mkl.SymmetricFactor.from_upper(*_upper(a), ordering=f.ordering)
+    g = SymmetricFactor.from_upper(*_upper(a), ordering=f.ordering)
     np.testing.assert_allclose(g.solve(rhs), x, atol=1e-10 * scale)
     b = (c - 30.0 * sp.diags(m)).tocsc()
     g.refactor(b)
@@ -61,19 +62,19 @@ def test_indefinite_solves_are_accurate(ops_b):
 
 
 def _upper(a):
-    u = mkl.upper_csr(a)
+    u = upper_csr(a)
     return u.indptr, u.indices, u.data
 
 
 def test_factor_rejects_a_missing_diagonal_or_a_wrong_ordering():
     a = sp.csr_matrix(np.array([[0.0, 1.0], [1.0, 2.0]]))
     with pytest.raises(ValueError, match="diagonal"):
-        mkl.SymmetricFactor(a)
+        SymmetricFactor(a)
     b = sp.csr_matrix(np.array([[2.0, 1.0, 0.0], [1.0, 2.0, 1.0], [0.0, 1.0, 2.0]]))
     for wrong in ([0, 1], [0, 0, 1], [0, 1, 3]):
         with pytest.raises(ValueError, match="permutation"):
-            mkl.SymmetricFactor(b, ordering=np.array(wrong))
-    f = mkl.SymmetricFactor(b, ordering=np.array([2, 0, 1]))
+            SymmetricFactor(b, ordering=np.array(wrong))
+    f = SymmetricFactor(b, ordering=np.array([2, 0, 1]))
     np.testing.assert_allclose(b @ f.solve(np.ones(3)), 1.0, atol=1e-14)
     assert (f.negative, f.positive) == (0, 3)
 
@@ -157,7 +158,7 @@ def test_a_wrong_count_is_caught_not_returned(ops_b, spectrum_b):
     c, m = ops_b.restricted()
     root = np.sqrt(m)[:, None]
     sigma, lo, hi = 10.0, 5.0, 15.0
-    f = mkl.SymmetricFactor(c - sigma * sp.diags(m))
+    f = SymmetricFactor(c - sigma * sp.diags(m))
     true = int(np.count_nonzero((spectrum_b >= lo) & (spectrum_b < hi)))
 
     def inside(theta):
@@ -255,7 +256,7 @@ def test_the_top_cut_model_lands_near_the_count():
 
 
 def test_figure_workers_share_the_cores(monkeypatch):
-    from lbcore import figures
+    from lbcore.paper import figures
 
     monkeypatch.setattr(slicing, "default_workers", None)
     monkeypatch.setattr(slicing, "cores", lambda: 8)
@@ -276,7 +277,7 @@ def test_krylov_basis_with_late_sweeps_is_orthonormal_and_projects_exactly(steps
     # (the generating coefficients changed to match, so the Lanczos relation holds):
     # the projected matrix must still be Qᵀ T Q to round-off (the correction is exact,
     # not first order), and Q orthonormal, whichever kind of step came last.
-    from lbcore.block_lanczos import _Krylov
+    from lbcore.eigen.block_lanczos import _Krylov
 
     rng = np.random.default_rng(3)
     n = 400

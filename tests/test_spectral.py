@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lbcore import Settings, analyze
-from lbcore.eigensolver import solve_eigenbasis
+from lbcore.eigen import solve_eigenbasis
 from lbcore.spectral import project, reconstruct, shape_dna
 
 

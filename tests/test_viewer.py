@@ -91,7 +91,7 @@ def test_moving_a_slider_changes_the_view_where_the_bump_is(window, qtbot):
 
 
 def test_k_change_reuses_the_eigenbasis(window, qtbot, monkeypatch):
-    import lbcore.eigensolver as es
+    import lbcore.eigen.solve as es
 
     calls = []
     monkeypatch.setattr(es, "solve_eigenbasis", lambda *a, **k: calls.append(a))
@@ -328,7 +328,7 @@ def test_eigenbases_cross_to_the_window_whole(shared, order):
     import threading
 
     from app import transfer
-    from lbcore.eigensolver import Eigenbasis
+    from lbcore.eigen import Eigenbasis
 
     here, there = mp.Pipe()
     rng = np.random.default_rng(1)

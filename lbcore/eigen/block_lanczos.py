@@ -18,7 +18,7 @@ Two ways to say which pairs are wanted:
   (one shift below the spectrum);
 * :func:`interval_lanczos` — every ``θ`` whose ``λ`` lies in an interval, given
   how many there are (a slice of the spectrum; the count comes from an inertia,
-  see :mod:`lbcore.slicing`). By Cauchy interlacing no more Ritz values than
+  see :mod:`lbcore.eigen.slicing`). By Cauchy interlacing no more Ritz values than
   eigenvalues can ever lie beyond a bound, so once ``count`` converged Ritz
   values lie in the interval they are all of its eigenvalues.
 

@@ -39,7 +39,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .mesh import edges_of
+from ..mesh import edges_of
+from .monomials import EXPONENTS as _EXPONENTS
+from .monomials import RIDGE as _RIDGE
 
 __all__ = [
     "CurvatureEstimate",
@@ -262,9 +264,6 @@ def edge_curvature(vertices: np.ndarray, faces: np.ndarray) -> CurvatureEstimate
 #: Threads for the jet fits (one a core, at most four).
 _WORKERS = max(1, min(4, os.cpu_count() or 1))
 
-#: Tikhonov weight on the cubic and higher coefficients, relative to the mean
-#: diagonal of the normal equations.
-_RIDGE = 1e-6
 
 
 def _monomials(u: np.ndarray, v: np.ndarray, degree: int) -> np.ndarray:
@@ -324,12 +323,6 @@ def _normal_equations(u: np.ndarray, v: np.ndarray, w: np.ndarray, weight: np.nd
     return gram, height[:, a, c][:, :, None]
 
 
-#: The exponents ``(a, c)`` of ``u^a v^c`` in :func:`_monomials`' order, by degree.
-_EXPONENTS = {
-    d: (np.array([a for t in range(d + 1) for a in range(t, -1, -1)]),
-        np.array([t - a for t in range(d + 1) for a in range(t, -1, -1)]))
-    for d in range(2, 6)
-}
 
 
 def _fit_jets(
@@ -349,7 +342,7 @@ def _fit_jets(
     ``at`` picks the vertices to fit (default all, then ``n`` below is their
     number); ``nbr`` passes neighbourhoods already computed for ``rings``, ``edges``
     the mesh's edges; ``chunk`` vertices are fitted at a time (default: by the
-    neighbourhood size). The weighted fits run in :mod:`lbcore.jet_kernel` unless
+    neighbourhood size). The weighted fits run in :mod:`lbcore.curvature.jet_kernel` unless
     ``compiled`` is False (numpy's batched version, the reference the kernel is
     tested against; the unweighted fits, which also give residuals, always do).
 

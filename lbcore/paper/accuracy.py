@@ -11,10 +11,10 @@ import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-from .analysis import ERROR_RADIUS
-from .curvature import CurvatureEstimate, estimate_curvature, relative_rms
-from .model import PRESETS, CorneaParams
-from .surface import Surface, model_surface
+from ..analysis import ERROR_RADIUS
+from ..curvature import CurvatureEstimate, estimate_curvature, relative_rms
+from ..model import PRESETS, CorneaParams
+from ..surface import Surface, model_surface
 
 __all__ = ["AccuracyRow", "measure", "curvature_table", "format_markdown", "DEFAULT_METHODS"]
 

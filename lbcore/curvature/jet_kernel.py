@@ -18,6 +18,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .monomials import EXPONENTS, RIDGE
+
 __all__ = ["warm_up", "weighted_jets"]
 
 
@@ -225,12 +227,10 @@ def warm_up() -> None:
     ~1 s in a new process (numba's import and the cached machine code); the viewer's
     engine runs this on a thread as it starts, while the window builds itself.
     """
-    from .curvature import _EXPONENTS, _RIDGE
-
     rng = np.random.default_rng(0)
     xyz = rng.standard_normal((3, 40))
     nbr = np.tile(np.arange(20), (40, 1))
     nbr.flags.writeable = False  # as the remembered neighbourhoods are
     normals = np.tile([0.0, 0.0, 1.0], (40, 1))
     e1, e2 = np.tile([1.0, 0.0, 0.0], (4, 1)), np.tile([0.0, 1.0, 0.0], (4, 1))
-    weighted_jets(xyz, nbr, np.arange(4), normals, e1, e2, 1.0, 1.0, _EXPONENTS[4], _RIDGE)
+    weighted_jets(xyz, nbr, np.arange(4), normals, e1, e2, 1.0, 1.0, EXPONENTS[4], RIDGE)

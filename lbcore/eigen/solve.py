@@ -6,7 +6,7 @@ come back B-orthonormal (``ΦᵀBΦ = I``) and sorted by ascending eigenvalue.
 
 ``slice`` (the default where Intel MKL is installed) cuts the band into slices
 whose eigenvalue counts come from inertias of ``C − tB`` (PARDISO's LDLᵀ) and
-solves one slice per core by block Lanczos (:mod:`lbcore.slicing`); the count
+solves one slice per core by block Lanczos (:mod:`lbcore.eigen.slicing`); the count
 proves that no eigenvalue is missed. ``block`` is one block Lanczos run about
 a small negative shift ``σ = −1 / area`` (so ``C − σB`` is positive definite and
 CHOLMOD's Cholesky, through ``cholespy``, factorises it): the default where MKL
@@ -29,11 +29,12 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..operators import Operators, residuals
 from . import slicing
 from .block_lanczos import Cancelled, block_lanczos
-from .operators import Operators, residuals
+from .factors import CholeskyFactor
 
-__all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis", "CholeskyFactor",
+__all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis",
            "Cancelled", "residuals"]
 
 log = logging.getLogger(__name__)
@@ -67,37 +68,6 @@ class Eigenbasis:
     def k(self) -> int:
         """Number of eigenpairs."""
         return int(self.values.shape[0])
-
-
-class CholeskyFactor:
-    """Sparse Cholesky factor of a symmetric positive definite matrix (CHOLMOD).
-
-    Parameters
-    ----------
-    matrix : scipy.sparse matrix, shape (n, n)
-        Symmetric positive definite.
-    """
-
-    def __init__(self, matrix: sp.spmatrix) -> None:
-        from cholespy import CholeskySolverD, MatrixType
-
-        m = sp.csc_matrix(matrix)
-        m.sort_indices()
-        self.n = m.shape[0]
-        self._solver = CholeskySolverD(
-            self.n,
-            m.indptr.astype(np.int32),
-            m.indices.astype(np.int32),
-            m.data.astype(np.float64),
-            MatrixType.CSC,
-        )
-
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """Solve for one (n,) or many (n, r) right-hand sides."""
-        b = np.ascontiguousarray(rhs, dtype=np.float64)
-        x = np.empty_like(b)
-        self._solver.solve(b, x)
-        return x
 
 
 def _arpack(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

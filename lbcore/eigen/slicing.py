@@ -2,12 +2,12 @@
 
 The band ``[0, λ_k]`` is cut into slices of about :data:`PAIRS_PER_SLICE`
 eigenvalues, as many as there are cores or a multiple. An ``LDLᵀ`` of ``C − tB``
-at every cut ``t`` (PARDISO, :mod:`lbcore.mkl`) counts the eigenvalues below it
+at every cut ``t`` (PARDISO, :mod:`lbcore.eigen.mkl`) counts the eigenvalues below it
 (Sylvester's law of inertia), so each slice knows exactly how many eigenvalues it
 holds; slice 0 starts on a cut from Weyl's law while the counts are being made.
 Each slice is then solved on its own, in a thread of its own (one per core), by
 block Lanczos in shift-invert mode about a point inside it
-(:func:`lbcore.block_lanczos.interval_lanczos`):
+(:func:`lbcore.eigen.block_lanczos.interval_lanczos`):
 ``T = B^{1/2} (C − σB)⁻¹ B^{1/2}``, ``θ = 1 / (λ − σ)``; the slice is done when
 as many converged Ritz values lie in it as the inertia counted, and interlacing
 guarantees that they are all of its eigenvalues — none missed, none twice.
@@ -39,9 +39,10 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from ..operators import residuals
 from . import mkl
 from .block_lanczos import Products, interval_lanczos
-from .operators import residuals
+from .factors import SymmetricFactor, upper_csr
 
 __all__ = ["PAIRS_PER_SLICE", "SliceReport", "available", "cores", "default_slices",
            "default_workers", "sliced_eigenpairs"]
@@ -84,7 +85,7 @@ class _Pencil:
     """``C − tB`` for any ``t``, as the values of one fixed upper-triangular pattern."""
 
     def __init__(self, stiffness: sp.spmatrix, mass: np.ndarray) -> None:
-        upper = mkl.upper_csr(stiffness)
+        upper = upper_csr(stiffness)
         n = upper.shape[0]
         starts = upper.indptr[:-1]
         if np.any(np.diff(upper.indptr) == 0) or np.any(upper.indices[starts] != np.arange(n)):
@@ -98,12 +99,12 @@ class _Pencil:
         data[self._diag] -= t * self._mass
         return data
 
-    def factor(self, t: float) -> mkl.SymmetricFactor:
-        return mkl.SymmetricFactor.from_upper(self.indptr, self.indices, self.values(t),
+    def factor(self, t: float) -> SymmetricFactor:
+        return SymmetricFactor.from_upper(self.indptr, self.indices, self.values(t),
                                               self.ordering)
 
 
-def _count(pencil: _Pencil, factor: mkl.SymmetricFactor, t: float, spacing: float
+def _count(pencil: _Pencil, factor: SymmetricFactor, t: float, spacing: float
            ) -> tuple[float, int]:
     """Eigenvalues below ``t`` (moved by a millionth of the spacing if ``t`` is on one)."""
     for _ in range(4):
@@ -308,7 +309,7 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
                  bounds: Callable[[], Bounds], known: np.ndarray | None, block: int,
                  tol: float, seed: int, stop: Callable[[], bool] | None, lowest: bool,
                  out: Callable[[int], np.ndarray] | None = None,
-                 reuse: mkl.SymmetricFactor | None = None,
+                 reuse: SymmetricFactor | None = None,
                  ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
     """One slice's eigenpairs: (λ ascending, φ (n, count), solves, residuals).
 
@@ -331,7 +332,7 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
         else:
             factor = pencil.factor(sigma)
 
-        def apply(y: np.ndarray, factor: mkl.SymmetricFactor = factor) -> np.ndarray:
+        def apply(y: np.ndarray, factor: SymmetricFactor = factor) -> np.ndarray:
             return root * factor.solve(root * y)
 
         def target(sigma: float = sigma) -> tuple[Callable[[np.ndarray], np.ndarray], int]:
@@ -411,7 +412,7 @@ def cores() -> int:
 
 
 #: Threads a solve uses when not told (None: :func:`cores`). Processes that share the
-#: cores among themselves (``lbcore.figures`` with ``jobs`` > 1) set their share here.
+#: cores among themselves (``lbcore.paper.figures`` with ``jobs`` > 1) set their share here.
 default_workers: int | None = None
 
 
@@ -466,7 +467,7 @@ def sliced_eigenpairs(
         basis being filled: those columns do not change again.
     stop : callable, optional
         Polled by every slice before each block; True ends the solve with
-        :class:`lbcore.block_lanczos.Cancelled` (the slices stop within a block).
+        :class:`lbcore.eigen.block_lanczos.Cancelled` (the slices stop within a block).
     allocate : callable, optional
         ``allocate(shape)`` → the Fortran-ordered float64 array the eigenvectors
         are written to (default ``np.empty``); ``vectors`` is its first ``k`` columns.
@@ -528,13 +529,13 @@ def sliced_eigenpairs(
     # METIS once, here, not in every thread (and not again for the same mesh).
     pencil.ordering = known_mesh.get("ordering")
     if pencil.ordering is None:
-        pencil.ordering = mkl.SymmetricFactor.ordering_of(pencil.indptr, pencil.indices,
+        pencil.ordering = SymmetricFactor.ordering_of(pencil.indptr, pencil.indices,
                                                           pencil.values(-1.0 / area))
         _memory.put(key, {"ordering": pencil.ordering})
     # One BLAS thread per slice thread: each core runs one slice.
     with threadpool_limits(1 if threads > 1 else None, user_api="blas"), \
             ThreadPoolExecutor(threads, thread_name_prefix="lbcore-slice") as pool:
-        spare: list[mkl.SymmetricFactor] = []  # the cuts' factorisation, for slice 1
+        spare: list[SymmetricFactor] = []  # the cuts' factorisation, for slice 1
         planned = pool.submit(_cuts, pencil, int(k), area, s, first,
                               seen["top"] if seen else None, spare,
                               seen["inner"] if seen else None)

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import slicing
+from ..analysis import FIELDS, Settings, analyze, build_surface
+from ..curvature import estimate_curvature
+from ..eigen import slicing
+from ..model import PRESETS, CorneaParams, evaluate
 from .accuracy import DEFAULT_METHODS, measure
-from .analysis import FIELDS, Settings, analyze, build_surface
-from .curvature import estimate_curvature
-from .model import PRESETS, CorneaParams, evaluate
 
 __all__ = ["FigureOptions", "FIGURES", "make_figures", "Progress"]
 

@@ -1,0 +1,35 @@
+"""Curvature of a triangle mesh.
+
+The estimators (:mod:`.estimators`), the monomial bases of the jet fits
+(:mod:`.monomials`) and the compiled kernel of the weighted fits (:mod:`.jet_kernel`).
+"""
+
+from .estimators import (
+    DEFAULT_METHOD,
+    ESTIMATORS,
+    CurvatureEstimate,
+    auto_rings,
+    edge_curvature,
+    estimate_curvature,
+    estimate_noise,
+    igl_curvature,
+    jet_curvature,
+    relative_rms,
+    ring_neighbourhoods,
+    vertex_normals,
+)
+
+__all__ = [
+    "DEFAULT_METHOD",
+    "ESTIMATORS",
+    "CurvatureEstimate",
+    "auto_rings",
+    "edge_curvature",
+    "estimate_curvature",
+    "estimate_noise",
+    "igl_curvature",
+    "jet_curvature",
+    "relative_rms",
+    "ring_neighbourhoods",
+    "vertex_normals",
+]

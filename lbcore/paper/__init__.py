@@ -1,0 +1,6 @@
+"""The paper's figures and tables.
+
+Drivers (:mod:`.figures`), the curvature-estimator table (:mod:`.accuracy`) and the
+off-screen page rendering they share (:mod:`.render`). These may use pyvista and
+matplotlib; the numerical modules never do.
+"""
