@@ -1,0 +1,98 @@
+"""``lbcore analyze`` and ``lbcore distance``.
+
+``analyze`` runs one surface through the whole pipeline; ``distance`` is the shape-DNA
+distance between two of its results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ..analysis import FIELDS, analyze, load_npz
+from ..spectral import dna_distance
+from .options import (
+    UsageError,
+    add_analysis_options,
+    add_surface_options,
+    check_writable,
+    settings_from_args,
+)
+
+__all__ = ["register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``analyze`` and ``distance`` to the command line."""
+    a = sub.add_parser("analyze", help="analyse one model surface")
+    add_surface_options(a)
+    add_analysis_options(a)
+    a.add_argument("--out", help="write the result arrays to this .npz")
+    a.add_argument("--json", action="store_true", help="print one JSON object to stdout")
+    a.set_defaults(run=_analyze)
+
+    d = sub.add_parser("distance", help="shape-DNA distance between two analyze --out files")
+    d.add_argument("a", help="first .npz")
+    d.add_argument("b", help="second .npz")
+    d.add_argument("--field", default="gaussian", choices=sorted(FIELDS))
+    d.add_argument("--n", type=int, help="shape-DNA length (default: all both support)")
+    d.set_defaults(run=_distance)
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    if args.out:
+        check_writable(args.out)
+    settings = settings_from_args(args)
+    result = analyze(settings)
+    if args.out:
+        try:
+            result.to_npz(args.out)
+        except OSError as exc:
+            raise UsageError(f"cannot write {args.out}: {exc.strerror or exc}") from None
+    err = result.curvature_error()
+    if args.json:
+        report = {
+            "n_vertices": result.surface.n_vertices,
+            "n_faces": result.surface.n_faces,
+            "k": result.eigenbasis.k,
+            "eigenvalues": result.eigenbasis.values.tolist(),
+            "timings_s": result.timings,
+            "curvature_error": err,
+            "curvature_method": result.curvature.method,
+            "max_residual": result.eigenbasis.max_residual,
+        }
+        json.dump(report, sys.stdout)
+        sys.stdout.write("\n")
+    elif not args.out:
+        lam = result.eigenbasis.values
+        lines = [
+            f"{result.surface.n_vertices} vertices, {result.surface.n_faces} faces, "
+            f"k = {result.eigenbasis.k} eigenpairs (λ1 = {lam[min(1, len(lam) - 1)]:.6g}, "
+            f"λ{len(lam) - 1} = {lam[-1]:.6g} mm⁻²)",
+            f"curvature: {result.curvature.method}",
+        ]
+        if err:
+            lines.append(
+                f"relative RMS error (r < 4.5 mm): K {100 * err['gaussian_rel_rms']:.2f} %,"
+                f" H {100 * err['mean_rel_rms']:.2f} %"
+            )
+        lines.append(f"time: {result.timings['total']:.2f} s "
+                     f"(eigensolve {result.timings['eigensolve']:.2f} s)")
+        print("\n".join(lines))
+    return 0
+
+
+def _distance(args: argparse.Namespace) -> int:
+    a = load_npz(args.a)
+    b = load_npz(args.b)
+    da = a.shape_dna(args.field)
+    db = b.shape_dna(args.field)
+    most = min(len(da), len(db))
+    n = most if args.n is None else args.n
+    if not 1 <= n <= most:
+        raise UsageError(f"--n must be from 1 to {most} for these two files, got {n}")
+    d = dna_distance(da[:n], db[:n])
+    json.dump({"distance": d, "field": args.field, "n": n}, sys.stdout)
+    sys.stdout.write("\n")
+    return 0

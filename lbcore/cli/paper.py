@@ -1,0 +1,77 @@
+"""``lbcore figure`` (the paper's figures) and ``lbcore curvature-table``."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+
+from ..mesh import DENSITIES, grid_for_density
+from ..model import PRESETS
+from .options import UsageError, number, parse_assignment
+
+__all__ = ["register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``figure`` and ``curvature-table`` to the command line."""
+    g = sub.add_parser("figure", help="reproduce a figure of the paper (PNG + CSV/JSON)")
+    g.add_argument("which", choices=["1", "2", "3", "4", "5", "6", "all"])
+    g.add_argument("--out", required=True, help="folder to write into")
+    gd = g.add_mutually_exclusive_group()
+    gd.add_argument("--density", type=int, help=f"vertices: {', '.join(map(str, DENSITIES))}")
+    gd.add_argument("--grid", type=int, help="lattice steps across the radius")
+    g.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
+    g.add_argument("--set", dest="sets", action="append", type=parse_assignment, default=[],
+                   metavar="NAME=VALUE", help="change the reference surface")
+    g.add_argument("--snr", type=number, help="noise of the reference surface, dB "
+                   "(default: the paper's, 90 dB; 80 dB for Fig. 3)")
+    g.add_argument("--steps", type=int, default=100, help="samples of the Fig. 4 deformation")
+    g.add_argument("--seed", type=int, default=0)
+    g.set_defaults(run=_figure)
+
+    t = sub.add_parser("curvature-table",
+                       help="accuracy of every curvature estimator on test A (README table)")
+    t.add_argument("--grids", default="40,80,120", help="lattice sizes (default: the paper's)")
+    t.add_argument("--snrs", default="clean,90,80,70", help="noise levels in dB, or 'clean'")
+    t.add_argument("--seed", type=int, default=0)
+    t.set_defaults(run=_curvature_table)
+
+
+def _curvature_table(args: argparse.Namespace) -> int:
+    from ..paper.accuracy import curvature_table, format_markdown
+
+    try:
+        grids = [int(g) for g in args.grids.split(",")]
+        snrs = [None if s.strip() == "clean" else float(s) for s in args.snrs.split(",")]
+    except ValueError:
+        raise UsageError("--grids takes integers and --snrs numbers or 'clean', "
+                         "comma-separated") from None
+    print(format_markdown(curvature_table(grids, snrs, seed=args.seed)))
+    return 0
+
+
+def _figure(args: argparse.Namespace) -> int:
+    from ..mesh import disk_mesh
+    from ..paper.figures import FigureOptions, make_figures
+
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.steps < 2:
+        raise UsageError(f"--steps must be >= 2, got {args.steps}")
+    params = PRESETS["A"].with_values(**dict(args.sets)) if args.sets else PRESETS["A"]
+    grid = (grid_for_density(args.density) if args.density is not None
+            else args.grid if args.grid is not None else 80)
+    options = FigureOptions(grid=grid, params=params, seed=args.seed, jobs=args.jobs,
+                            fig4_steps=args.steps)
+    if args.snr is not None:
+        options = replace(options, snr_db=args.snr, snr_fig3=args.snr)
+    if args.grid is not None or args.density is not None:
+        # a chosen density also shrinks Fig. 2's sweep and Fig. 3's largest k to fit
+        grids = tuple(sorted({max(4, grid // 2), grid, grid + grid // 2}))
+        n = len(disk_mesh(grid)[0])
+        ks = tuple(k for k in options.fig3_k if k < n) or (min(5, n - 1),)
+        options = replace(options, grids=grids if grid != 80 else options.grids, fig3_k=ks,
+                          fig4_k=min(options.fig4_k, n - 1))
+    for path in make_figures(args.which, args.out, options):
+        print(path)
+    return 0
