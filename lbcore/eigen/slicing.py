@@ -45,7 +45,7 @@ from .block_lanczos import Products, interval_lanczos
 from .factors import SymmetricFactor, upper_csr
 
 __all__ = ["PAIRS_PER_SLICE", "SliceReport", "available", "cores", "default_slices",
-           "default_workers", "sliced_eigenpairs"]
+           "default_workers", "forget", "sliced_eigenpairs"]
 
 log = logging.getLogger(__name__)
 
@@ -237,6 +237,17 @@ class _Memory:
 
 
 _memory = _Memory()
+
+
+def forget() -> None:
+    """Forget what earlier solves learnt about their meshes (orderings, cuts).
+
+    A solve after this one is the same, bit for bit, as the first solve in a new
+    process: a batch calls it before every surface so that a result does not depend
+    on which surfaces its worker solved before.
+    """
+    with _memory._lock:
+        _memory._items.clear()
 
 
 def _balanced_counts(counts: np.ndarray, finished: np.ndarray, solves: np.ndarray,

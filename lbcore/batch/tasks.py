@@ -1,0 +1,168 @@
+"""One surface of a batch: what to analyse, the analysis, and its row of the table.
+
+A task is a frozen, picklable description (its :class:`~lbcore.analysis.Settings`); a
+worker turns it into an :class:`Outcome` — the row of the results table and the
+compact arrays of its ``.npz`` — or a failure recorded in the row. Nothing here writes
+files: the process that collects results does, so a cluster needs no shared disk.
+
+Results are the same bit for bit whichever worker computes them: each solve runs on
+one thread, with a fixed number of spectrum slices, and forgets what earlier solves
+on the same mesh taught the slicer (which moves its cuts, and so the round-off).
+"""
+
+from __future__ import annotations
+
+import logging
+import platform
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..analysis import FIELDS, Analysis, Settings, analyze
+from ..model import PARAM_NAMES
+from ..spectral import shape_dna_length
+
+__all__ = ["Task", "Outcome", "run_task", "DNA_COLUMNS", "EIGENVALUE_COLUMNS"]
+
+log = logging.getLogger(__name__)
+
+#: Shape-DNA entries of each field written to the table (all of them go to the .npz).
+DNA_COLUMNS = 10
+#: Leading eigenvalues written to the table.
+EIGENVALUE_COLUMNS = 5
+
+
+@dataclass(frozen=True)
+class Task:
+    """One surface to analyse.
+
+    Attributes
+    ----------
+    index : int
+        Position among the batch's inputs (the table's order).
+    input : str
+        What the first column shows: a file path, or ``sweep[i]`` for a sweep.
+    settings : Settings
+        Everything that defines the analysis.
+    labels : dict
+        Extra columns known before the analysis (e.g. a cohort's group).
+    """
+
+    index: int
+    input: str
+    settings: Settings
+    labels: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        """A file-name-safe identifier, unique within the batch."""
+        return f"{self.index:06d}"
+
+
+@dataclass
+class Outcome:
+    """What a worker sends back for one task.
+
+    Attributes
+    ----------
+    key : str
+    row : dict
+        Column name → number or string (the results table's row).
+    arrays : dict of str to ndarray
+        The compact result for the ``.npz`` (empty after a failure).
+    """
+
+    key: str
+    row: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+
+    @property
+    def ok(self) -> bool:
+        """Whether the analysis succeeded."""
+        return self.row.get("status") == "ok"
+
+
+def _single_threaded() -> Any:
+    """Limit BLAS pools to one thread in this process for the duration of a solve."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(1)
+
+
+def _forget_meshes() -> None:
+    from ..eigen import slicing
+
+    slicing.forget()
+    slicing.default_workers = 1  # one thread a surface: the slices do not depend on the host
+
+
+def _row_of(task: Task, result: Analysis) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    s = task.settings
+    row: dict[str, Any] = {"input": task.input, "key": task.key, "status": "ok", "error": ""}
+    row.update(task.labels)
+    if s.params is not None and getattr(s, "input", None) is None:
+        for name in PARAM_NAMES:
+            row[name] = float(getattr(s.params, name))
+    row.update(n_vertices=result.surface.n_vertices, k=result.eigenbasis.k,
+               solver=result.eigenbasis.solver, max_residual=result.eigenbasis.max_residual)
+    err = result.curvature_error()
+    row["k_rel_rms"] = err["gaussian_rel_rms"] if err else None
+    row["h_rel_rms"] = err["mean_rel_rms"] if err else None
+    lam = result.eigenbasis.values
+    for i in range(1, EIGENVALUE_COLUMNS + 1):
+        row[f"lambda_{i}"] = float(lam[i]) if i < len(lam) else None
+    arrays: dict[str, np.ndarray] = {"eigenvalues": lam, "mass_total": np.array(result.mass.sum())}
+    supported = shape_dna_length(lam)
+    for short in FIELDS:
+        try:
+            values = result.field(short)
+        except ValueError:
+            continue
+        coef = result.spectrum(short)
+        arrays[f"spectrum_{short}"] = coef
+        try:
+            dna = result.shape_dna(short)
+        except ValueError as exc:  # a field with zero mean has no shape-DNA
+            log.info("%s: no shape-DNA of %s (%s)", task.input, short, exc)
+            dna = np.zeros(0)
+        arrays[f"dna_{short}"] = dna
+        arrays[f"field_{short}"] = np.asarray(values, dtype=float)
+        for i in range(DNA_COLUMNS):
+            row[f"dna_{short}_{i + 1}"] = float(dna[i]) if i < len(dna) else None
+    row["dna_length"] = supported
+    for stage, seconds in result.timings.items():
+        row[f"time_{stage}_s"] = seconds
+    return row, arrays
+
+
+def run_task(task: Task) -> Outcome:
+    """Analyse one surface; never raises for a bad surface (the row says what failed).
+
+    Parameters
+    ----------
+    task : Task
+
+    Returns
+    -------
+    Outcome
+        ``row["status"]`` is ``"ok"`` or ``"error"`` with ``row["error"]`` one line.
+    """
+    t0 = time.perf_counter()
+    try:
+        _forget_meshes()
+        with _single_threaded():
+            result = analyze(task.settings)
+        row, arrays = _row_of(task, result)
+    except (ValueError, RuntimeError, ArithmeticError, MemoryError) as exc:
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        log.warning("%s failed: %s", task.input, message)
+        log.debug("%s", traceback.format_exc())
+        row = {"input": task.input, "key": task.key, "status": "error",
+               "error": f"{type(exc).__name__}: {message}", **task.labels}
+        arrays = {}
+    row["worker_host"] = platform.node()
+    row["time_task_s"] = time.perf_counter() - t0
+    return Outcome(task.key, row, arrays)
