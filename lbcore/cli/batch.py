@@ -8,7 +8,6 @@ import json
 import logging
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 from ..analysis import FIELDS, Settings
 from ..batch.runner import run_batch
