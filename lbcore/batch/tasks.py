@@ -111,6 +111,13 @@ def _row_of(task: Task, result: Analysis) -> tuple[dict[str, Any], dict[str, np.
     err = result.curvature_error()
     row["k_rel_rms"] = err["gaussian_rel_rms"] if err else None
     row["h_rel_rms"] = err["mean_rel_rms"] if err else None
+    # Plain summaries of the curvature, for baselines: the power of the mean curvature
+    # (337.5 D per mm⁻¹) averaged over the central 3 mm, and its 99th percentile within
+    # 8 mm (a robust "steepest" value: a per-vertex maximum would follow the noise).
+    power = 337.5 * result.curvature.mean
+    central = result.surface.radius_mask(1.5)
+    row["h_central_d"] = float(np.average(power[central], weights=result.mass[central]))
+    row["h_p99_d"] = float(np.percentile(power[result.surface.radius_mask(4.0)], 99))
     lam = result.eigenbasis.values
     for i in range(1, EIGENVALUE_COLUMNS + 1):
         row[f"lambda_{i}"] = float(lam[i]) if i < len(lam) else None

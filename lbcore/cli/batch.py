@@ -166,7 +166,7 @@ def _cohort(args: argparse.Namespace) -> int:
     run_batch(tasks, folder, workers=args.workers, scheduler=args.scheduler,
               resume=args.resume, manifest={"command": sys.argv, "cohort": spec.record(),
                                             "options": _options(args)})
-    report = evaluate_cohort(folder, folds=args.folds, neighbours=args.neighbours,
+    report = evaluate_cohort(folder.path, folds=args.folds, neighbours=args.neighbours,
                              seed=args.cohort_seed)
     json.dump(report, sys.stdout, indent=1, allow_nan=False)
     sys.stdout.write("\n")
