@@ -120,7 +120,7 @@ def sweep_tasks(n=6, grid=30, k=40):
     # grid 30 has 2,821 vertices: the slicing solver runs (dense below 1,500)
     s = spec(seed=5, params={"h0": {"start": 0.0, "stop": 0.3, "num": n}})
     return [Task(i, f"sweep[{i}]", Settings(params=p, seed=sd, grid=grid, snr_db=80.0, k=k))
-            for i, (p, sd) in enumerate(zip(s.samples, s.seeds))]
+            for i, (p, sd) in enumerate(zip(s.samples, s.seeds, strict=True))]
 
 
 @pytest.mark.slow
