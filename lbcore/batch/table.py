@@ -6,7 +6,7 @@ from them (atomically) as the run goes and at its end. A killed run therefore lo
 only the surfaces in flight, and ``--resume`` finds what is done in ``rows/``.
 
 Numbers are written in Python's shortest round-trip form, so the same results give
-the same file, byte for byte. Columns named ``time_…`` and ``worker_host`` say how
+the same file, byte for byte. Columns named ``time_…`` and ``worker_…`` say how
 long and where; every other column is a function of the inputs alone.
 """
 
@@ -25,7 +25,7 @@ from .files import atomic_write, write_json
 __all__ = ["BatchFolder", "read_table", "VOLATILE_PREFIXES"]
 
 #: Columns whose values depend on the machine and the moment, not on the inputs.
-VOLATILE_PREFIXES = ("time_", "worker_host")
+VOLATILE_PREFIXES = ("time_", "worker_")
 
 _FIRST = ("input", "key", "status", "error")
 

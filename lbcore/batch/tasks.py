@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import platform
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -145,6 +146,16 @@ def _row_of(task: Task, result: Analysis) -> tuple[dict[str, Any], dict[str, np.
     return row, arrays
 
 
+def _peak_rss_mb() -> float | None:
+    """Peak resident memory of this process so far, MiB (None where unknown)."""
+    try:
+        import resource
+    except ImportError:  # not POSIX
+        return None
+    kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return kib / 1024 if sys.platform != "darwin" else kib / 2**20
+
+
 def run_task(task: Task) -> Outcome:
     """Analyse one surface; never raises for a bad surface (the row says what failed).
 
@@ -171,5 +182,6 @@ def run_task(task: Task) -> Outcome:
                "error": f"{type(exc).__name__}: {message}", **task.labels}
         arrays = {}
     row["worker_host"] = platform.node()
+    row["worker_peak_rss_mb"] = _peak_rss_mb()
     row["time_task_s"] = time.perf_counter() - t0
     return Outcome(task.key, row, arrays)

@@ -1,0 +1,141 @@
+"""Batch throughput, Dask's overhead, memory per worker, and how the pipeline grows.
+
+    python benchmarks/batch.py throughput [--surfaces 12]
+    python benchmarks/batch.py growth [--grids 40,80,120,240] [--k 300]
+
+``throughput`` runs the same sweep (test A with h0 varied, 80 dB) three ways in one
+run: a plain loop in this process (one thread, as a batch worker runs), Dask with one
+single-threaded worker (the overhead), and the local cluster of one worker a core
+(the throughput). At 20,081 × 300 and 5,025 × 100. ``growth`` times each stage of the
+pipeline (one thread and all cores) at each grid and fits the growth exponent of each
+stage against the vertex count; peak memory from ``ru_maxrss`` of a fresh process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from lbcore.analysis import Settings
+from lbcore.batch.runner import local_workers, run_batch
+from lbcore.batch.table import BatchFolder
+from lbcore.batch.tasks import Task, run_task
+from lbcore.model import PRESETS
+
+
+def tasks(n: int, grid: int, k: int) -> list[Task]:
+    h0 = np.linspace(0.0, 0.3, n)
+    return [Task(i, f"sweep[{i}]", Settings(params=PRESETS["A"].with_values(h0=float(h)),
+                                            grid=grid, k=k, snr_db=80.0, seed=i))
+            for i, h in enumerate(h0)]
+
+
+class Quiet:
+    def __init__(self, n: int) -> None:
+        pass
+
+    def update(self, ok: bool) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def throughput(n: int) -> None:
+    rows = []
+    for grid, k in ((80, 300), (40, 100)):
+        ts = tasks(n, grid, k)
+        run_task(ts[0])  # numba's kernel and the imports, once
+        t0 = time.perf_counter()
+        for t in ts:
+            assert run_task(t).ok
+        loop = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory() as d:
+            one = run_batch(ts, BatchFolder(Path(d) / "one"), workers=1, progress=Quiet)
+            many = run_batch(ts, BatchFolder(Path(d) / "many"), progress=Quiet)
+            peak = max(json.loads(p.read_text()).get("worker_peak_rss_mb") or 0
+                       for p in (Path(d) / "many" / "rows").glob("*.json"))
+        rows.append((grid, k, n, loop, one.seconds, many.seconds, peak))
+    print(f"{local_workers()} workers on this machine; {n} surfaces each run\n")
+    print("| mesh × modes | plain loop, 1 thread | Dask, 1 worker (overhead) | "
+          f"Dask, {local_workers()} workers | surfaces / min | peak RSS a worker |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    for grid, k, count, loop, one, many, peak in rows:
+        verts = {40: "5,025", 80: "20,081", 120: "45,225"}.get(grid, str(grid))
+        print(f"| {verts} × {k} | {loop:.1f} s | {one:.1f} s ({100 * (one / loop - 1):+.0f} %) "
+              f"| {many:.1f} s | {60 * count / many:.1f} | {peak:.0f} MiB |")
+
+
+_STAGE_SCRIPT = r"""
+import json, resource, sys, time
+from threadpoolctl import threadpool_limits
+from lbcore.analysis import Settings, analyze
+from lbcore.eigen import slicing
+grid, k, threads = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+slicing.default_workers = threads
+analyze(Settings(grid=10, k=5))  # imports and the compiled kernel
+with threadpool_limits(threads):
+    r = analyze(Settings(grid=grid, k=k, snr_db=80.0))
+t = dict(r.timings)
+t["n"] = r.surface.n_vertices
+t["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps(t))
+"""
+
+
+def growth(grids: list[int], k: int) -> None:
+    results = {}
+    for threads in (1, local_workers()):
+        for g in grids:
+            out = subprocess.run([sys.executable, "-c", _STAGE_SCRIPT, str(g), str(k),
+                                  str(threads)], capture_output=True, text=True, check=True)
+            results[(threads, g)] = json.loads(out.stdout.strip().splitlines()[-1])
+    stages = ("mesh", "curvature", "operators", "eigensolve", "total")
+    for threads in (1, local_workers()):
+        print(f"\n{threads} thread(s), k = {k}\n")
+        print("| vertices | " + " | ".join(stages) + " | peak memory |")
+        print("| ---: |" + " ---: |" * (len(stages) + 1))
+        for g in grids:
+            r = results[(threads, g)]
+            print(f"| {r['n']:,} | " + " | ".join(f"{r[s]:.2f} s" for s in stages)
+                  + f" | {r['peak_mib']:.0f} MiB |")
+        n = np.array([results[(threads, g)]["n"] for g in grids], dtype=float)
+        exps = []
+        for s in stages:
+            t = np.array([max(results[(threads, g)][s], 1e-6) for g in grids])
+            exps.append(np.polyfit(np.log(n), np.log(t), 1)[0])
+        print("| growth exponent | " + " | ".join(f"{e:.2f}" for e in exps) + " | |")
+        if 120 in grids and 240 in grids:
+            ratio = results[(threads, 240)]["total"] / results[(threads, 120)]["total"]
+            print(f"\n180,961 vs 45,225 vertices: {ratio:.2f}× the time")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="what", required=True)
+    a = sub.add_parser("throughput")
+    a.add_argument("--surfaces", type=int, default=12)
+    b = sub.add_parser("growth")
+    b.add_argument("--grids", default="40,80,120,240")
+    b.add_argument("--k", type=int, default=300)
+    args = p.parse_args()
+    if args.what == "throughput":
+        with threadpool_limits(1):
+            throughput(args.surfaces)
+    else:
+        growth([int(g) for g in args.grids.split(",")], args.k)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"\n(benchmark process peak RSS {peak:.0f} MiB)")
+
+
+if __name__ == "__main__":
+    main()
