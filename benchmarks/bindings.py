@@ -206,16 +206,19 @@ def _sender(conn, shape) -> None:
             t_send = time.perf_counter()
             send_item(conn, ("eigen", 1, (None, basis, (made, t_send))),
                       shared=method == "memfd")
-            del basis, vectors
+            del basis  # `vectors` is let go after the receiver is done, as for shm
         else:
             shm = shared_memory.SharedMemory(create=True, size=8 * shape[0] * shape[1])
             vectors = np.ndarray(shape, dtype=np.float64, buffer=shm.buf, order="F")
             vectors[...] = source
             made = time.perf_counter() - t0
             t_send = time.perf_counter()
-            conn.send(("shm", shm.name, shape, (made, t_send)))
+            # the same header as the memfd route sends (the basis without its vectors)
+            head = Eigenbasis(np.zeros(shape[1]), np.empty((shape[0], 0)), "bench", 0.0)
+            conn.send(("shm", shm.name, shape, head, (made, t_send)))
             held = (shm, vectors)
         conn.recv()  # the receiver is done with it
+        vectors = None
         if held is not None:
             shm, vectors = held
             del vectors
@@ -227,7 +230,7 @@ def _sender(conn, shape) -> None:
 def _receive(conn, method: str, items):
     conn.send(method)
     if method == "shm":
-        _, name, shape, (made, t_send) = conn.recv()
+        _, name, shape, _, (made, t_send) = conn.recv()
         shm = shared_memory.SharedMemory(name=name)
         # (Python < 3.13 registers the attached block with the resource tracker too;
         # both processes share one tracker here, so the sender's unlink clears it.)
