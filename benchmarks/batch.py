@@ -2,6 +2,7 @@
 
     python benchmarks/batch.py throughput [--surfaces 12]
     python benchmarks/batch.py growth [--grids 40,80,120,240] [--k 300]
+    python benchmarks/batch.py browse [--surfaces 10000]
 
 ``throughput`` runs the same sweep (test A with h0 varied, 80 dB) three ways in one
 run: a plain loop in this process (one thread, as a batch worker runs), Dask with one
@@ -119,6 +120,32 @@ def growth(grids: list[int], k: int) -> None:
             print(f"\n180,961 vs 45,225 vertices: {ratio:.2f}× the time")
 
 
+def browse(n: int) -> None:
+    """Time opening a results table of ``n`` surfaces in the viewer's batch browser."""
+    import os
+
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from PySide6.QtWidgets import QApplication
+    from test_batch_browser import fake_batch
+
+    from app.batch import BatchBrowser
+
+    app = QApplication.instance() or QApplication([])
+    with tempfile.TemporaryDirectory() as d:
+        folder = fake_batch(Path(d) / "b", n)
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            w = BatchBrowser(str(folder))
+            w.show()
+            app.processEvents()  # the table's first paint and the embedding's draw
+            times.append(time.perf_counter() - t0)
+            w.close()
+    print(f"batch browser, {n:,} surfaces: opened and drawn in "
+          + ", ".join(f"{t:.2f}" for t in times) + " s")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="what", required=True)
@@ -127,12 +154,16 @@ def main() -> None:
     b = sub.add_parser("growth")
     b.add_argument("--grids", default="40,80,120,240")
     b.add_argument("--k", type=int, default=300)
+    c = sub.add_parser("browse")
+    c.add_argument("--surfaces", type=int, default=10_000)
     args = p.parse_args()
     if args.what == "throughput":
         with threadpool_limits(1):
             throughput(args.surfaces)
-    else:
+    elif args.what == "growth":
         growth([int(g) for g in args.grids.split(",")], args.k)
+    else:
+        browse(args.surfaces)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\n(benchmark process peak RSS {peak:.0f} MiB)")
 

@@ -242,7 +242,7 @@ def evaluate_cohort(folder: str | Path, folds: int = 5, neighbours: int = 5, see
     ValueError
         If the batch has no groups or too few surfaces of one.
     """
-    batch = BatchFolder(folder)
+    batch = BatchFolder.existing(folder)
     _, table = read_table(batch.table_path)
     ok = [r for r in table if r.get("status") == "ok" and r.get("group")]
     y = np.array([r["group"] == "keratoconus" for r in ok])

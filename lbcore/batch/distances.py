@@ -50,7 +50,7 @@ def load_dna(folder: str | Path, field: str, n: int | None = None
         If the batch has fewer than two analysed surfaces with this field, or ``n``
         is more than some surface supports.
     """
-    batch = BatchFolder(folder)
+    batch = BatchFolder.existing(folder)
     _, rows = read_table(batch.table_path)
     used, vectors = [], []
     for row in rows:

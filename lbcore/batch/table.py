@@ -69,6 +69,22 @@ class BatchFolder:
         except OSError as exc:
             raise ValueError(f"cannot create {self.path}: {exc.strerror or exc}") from None
 
+    @classmethod
+    def existing(cls, path: str | Path) -> BatchFolder:
+        """A folder that must already hold a batch (nothing is created).
+
+        Raises
+        ------
+        ValueError
+            If ``path`` is not a folder with a ``results.csv``.
+        """
+        p = Path(path)
+        if not (p / "results.csv").is_file():
+            raise ValueError(f"{p} is not a batch folder (no results.csv)")
+        self = cls.__new__(cls)
+        self.path = p
+        return self
+
     @property
     def table_path(self) -> Path:
         """``DIR/results.csv``."""

@@ -107,6 +107,11 @@ def _row_of(task: Task, result: Analysis) -> tuple[dict[str, Any], dict[str, np.
     if s.params is not None and getattr(s, "input", None) is None:
         for name in PARAM_NAMES:
             row[name] = float(getattr(s.params, name))
+    # what else makes the surface, so that a row alone reproduces it
+    row.update(grid=s.grid, snr_db=s.snr_db, snr_mode=s.snr_mode, seed=s.seed,
+               rotate_deg=",".join(repr(float(v)) for v in s.rotate),
+               translate_mm=",".join(repr(float(v)) for v in s.translate), scale=s.scale,
+               curvature=s.curvature, boundary=s.boundary)
     row.update(n_vertices=result.surface.n_vertices, k=result.eigenbasis.k,
                solver=result.eigenbasis.solver, max_residual=result.eigenbasis.max_residual)
     err = result.curvature_error()

@@ -1,0 +1,75 @@
+"""The batch browser: a 10,000-row table, numeric sorting, choosing a surface."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("PySide6")
+
+from PySide6.QtCore import Qt  # noqa: E402
+
+from app.batch import BatchBrowser  # noqa: E402
+from lbcore.batch.browse import open_batch, pca_embedding  # noqa: E402
+from lbcore.batch.distances import classical_mds, distance_matrix  # noqa: E402
+from lbcore.model import PARAM_NAMES, PRESETS  # noqa: E402
+
+pytestmark = pytest.mark.gui
+
+
+def fake_batch(folder, n=10_000):
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    base = PRESETS["A"].as_dict()
+    cols = ["input", "key", "status", "error", *PARAM_NAMES, "grid", "snr_db", "snr_mode",
+            "seed", "rotate_deg", "translate_mm", "scale", "curvature", "boundary", "k",
+            "group", *(f"dna_gaussian_{i}" for i in range(1, 11))]
+    with open(folder / "results.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for i in range(n):
+            h0 = float(rng.uniform(0, 0.3))
+            row = [f"sweep[{i}]", f"{i:06d}", "ok", "",
+                   *(h0 if p == "h0" else base[p] for p in PARAM_NAMES),
+                   40, 80.0, "default", i, "0.0,0.0,0.0", "0.0,0.0,0.0", 1.0, "jet",
+                   "neumann", 50, "normal" if i % 2 else "keratoconus",
+                   *(rng.normal() + h0 * j for j in range(10))]
+            w.writerow(row)
+    (folder / "manifest.json").write_text(json.dumps({"n_inputs": n}))
+    return folder
+
+
+def test_pca_embedding_is_classical_mds_of_euclidean_distances():
+    x = np.random.default_rng(3).normal(size=(40, 6))
+    a, b = pca_embedding(x), classical_mds(distance_matrix(x))
+    np.testing.assert_allclose(np.abs(a), np.abs(b), atol=1e-9)
+
+
+def test_browser_opens_ten_thousand_rows_sorts_numbers_and_chooses(qtbot, tmp_path):
+    folder = fake_batch(tmp_path / "b")
+    browser = BatchBrowser(str(folder))
+    qtbot.addWidget(browser)
+    browser.show()
+    assert browser.model.rowCount() == 10_000 and browser.table.model().rowCount() == 10_000
+    h0 = browser.model.columns.index("h0")
+    browser.table.sortByColumn(h0, Qt.SortOrder.DescendingOrder)
+    shown = [float(browser.model.index(r, h0).data()) for r in range(5)]
+    assert shown == sorted(shown, reverse=True)
+    top = max(float(r["h0"]) for r in browser.view.rows)
+    assert shown[0] == pytest.approx(top, rel=1e-5)
+    # choosing a row gives the settings that make that surface
+    with qtbot.waitSignal(browser.chosen, timeout=2000) as got:
+        browser.select_row(1234)
+    settings, label = got.args
+    assert label == "sweep[1234]" and settings.seed == 1234 and settings.grid == 40
+    assert settings.params.h0 == float(browser.view.rows[1234]["h0"])
+    # the embedding drew every surface, and marks the chosen one
+    coords = browser.embedding.coords
+    assert coords.shape == (10_000, 2) and np.isfinite(coords).all()
+    assert list(browser.embedding._marker.get_xdata()) == [coords[1234, 0]]
+
+
+def test_a_folder_without_a_batch_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="not a batch folder"):
+        open_batch(tmp_path)
