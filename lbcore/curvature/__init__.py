@@ -1,7 +1,8 @@
 """Curvature of a triangle mesh.
 
-The estimators (:mod:`.estimators`), the monomial bases of the jet fits
-(:mod:`.monomials`) and the compiled kernel of the weighted fits (:mod:`.jet_kernel`).
+The estimators (:mod:`.estimators`; Rusinkiewicz's, the paper's code, in
+:mod:`.rusinkiewicz`), the monomial bases of the jet fits (:mod:`.monomials`) and the
+compiled kernel of the weighted fits (:mod:`.jet_kernel`).
 """
 
 from .estimators import (
@@ -18,6 +19,7 @@ from .estimators import (
     ring_neighbourhoods,
     vertex_normals,
 )
+from .rusinkiewicz import max_vertex_normals, mixed_corner_areas, rusinkiewicz_curvature
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -29,7 +31,10 @@ __all__ = [
     "estimate_noise",
     "igl_curvature",
     "jet_curvature",
+    "max_vertex_normals",
+    "mixed_corner_areas",
     "relative_rms",
     "ring_neighbourhoods",
+    "rusinkiewicz_curvature",
     "vertex_normals",
 ]

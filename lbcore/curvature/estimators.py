@@ -1,15 +1,20 @@
 """Gaussian and mean curvature estimated on a triangle mesh.
 
-Two estimators of our own, both invariant to rigid motion and equivariant to
-uniform scaling (neighbourhoods are topological rings, fits are made in each
-vertex's tangent frame, weights are measured in units of the mesh's own mean
-edge length), and libigl's for comparison:
+Three estimators of our own, all invariant to rigid motion and equivariant to
+uniform scaling (the fits are made in frames carried by the mesh, and ``jet``
+measures its weights in units of the mesh's own mean edge length), and
+libigl's for comparison:
 
 ``edge``
-    The paper's estimator (§2.1, after Ben Shabat's Matlab code): vertex normals
-    as an area-weighted mean of the incident face normals, the normal curvature
-    along every edge from Eq. (7), and a least-squares fit of the second
-    fundamental form to them; ``K = k1 k2`` and ``H = (k1 + k2) / 2``.
+    What the paper's *text* describes (§2.1): vertex normals as an
+    area-weighted mean of the incident face normals, the normal curvature along
+    every edge from Eq. (7), and a least-squares fit of the second fundamental
+    form to them over the 1-ring; ``K = k1 k2`` and ``H = (k1 + k2) / 2``.
+``rusinkiewicz``
+    What the paper's *code* does (Ben Shabat's Matlab ``CalcCurvature``, which
+    the paper names): Rusinkiewicz's per-face curvature tensors (2004), with
+    Max's vertex normals and mixed Voronoi corner areas; in
+    :mod:`lbcore.curvature.rusinkiewicz`.
 ``jet``
     A weighted least-squares fit of a bivariate polynomial (an osculating jet) of
     the height over the tangent plane, on the ``rings``-ring neighbourhood, with
@@ -215,7 +220,10 @@ def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int,
 
 
 def edge_curvature(vertices: np.ndarray, faces: np.ndarray) -> CurvatureEstimate:
-    """The paper's estimator: edge normal curvatures fitted to a quadratic form.
+    """The estimator of the paper's text: edge normal curvatures fitted to a quadratic form.
+
+    (The paper's Matlab code computes something else: :func:`rusinkiewicz_curvature
+    <lbcore.curvature.rusinkiewicz.rusinkiewicz_curvature>`.)
 
     Parameters
     ----------
@@ -587,9 +595,20 @@ def igl_curvature(vertices: np.ndarray, faces: np.ndarray, radius: int = 5) -> C
     return _from_gaussian_mean(k, h, f"igl(radius={radius})")
 
 
+def _rusinkiewicz(vertices: np.ndarray, faces: np.ndarray) -> CurvatureEstimate:
+    """Rusinkiewicz's estimator, :func:`lbcore.curvature.rusinkiewicz.rusinkiewicz_curvature`.
+
+    That module uses this one's frames, so it is imported when first called.
+    """
+    from .rusinkiewicz import rusinkiewicz_curvature
+
+    return rusinkiewicz_curvature(vertices, faces)
+
+
 ESTIMATORS: dict[str, Callable[..., CurvatureEstimate]] = {
     "edge": edge_curvature,
     "jet": jet_curvature,
+    "rusinkiewicz": _rusinkiewicz,
     "igl": igl_curvature,
 }
 
@@ -606,7 +625,7 @@ def estimate_curvature(
     ----------
     vertices : ndarray, shape (n_vertices, 3)
     faces : ndarray, shape (n_faces, 3)
-    method : {"jet", "edge", "igl"}
+    method : {"jet", "edge", "rusinkiewicz", "igl"}
     **options
         Passed to the estimator (for ``jet``: ``rings``, ``degree``, ``width``).
 
