@@ -9,7 +9,10 @@ from lbcore.curvature import (
     estimate_curvature,
     estimate_noise,
     jet_curvature,
+    max_vertex_normals,
+    mixed_corner_areas,
     relative_rms,
+    rusinkiewicz_curvature,
 )
 from lbcore.mesh import disk_mesh
 from lbcore.model import PRESETS, CorneaParams
@@ -30,7 +33,7 @@ def test_sphere_is_exact_for_every_estimator():
     z = r - np.sqrt(r * r - (xy**2).sum(axis=1))
     v = np.column_stack([xy, z])
     interior = np.hypot(*xy.T) < 2.5
-    for method in ("jet", "edge", "igl"):
+    for method in ("jet", "edge", "rusinkiewicz", "igl"):
         e = estimate_curvature(v, faces, method)
         np.testing.assert_allclose(e.mean[interior], 1 / r, rtol=2e-3, err_msg=method)
         np.testing.assert_allclose(e.gaussian[interior], 1 / r**2, rtol=4e-3, err_msg=method)
@@ -61,7 +64,7 @@ def test_paper_estimator_golden_values():
 def test_sign_convention_on_the_cornea():
     s = model_surface(CorneaParams(h0=0.0), 20, None)
     inside = s.radius_mask(4.5)  # the 1-ring fits are one-sided on the rim
-    for method in ("jet", "edge", "igl"):
+    for method in ("jet", "edge", "rusinkiewicz", "igl"):
         e = estimate_curvature(s.vertices, s.faces, method)
         assert np.all(e.gaussian[inside] > 0) and np.all(e.mean[inside] > 0), method
 
@@ -76,7 +79,7 @@ def test_noise_estimate_and_ring_choice():
     assert auto_rings(noisy.vertices, noisy.faces) == 7
 
 
-@pytest.mark.parametrize("method", ["jet", "edge"])
+@pytest.mark.parametrize("method", ["jet", "edge", "rusinkiewicz"])
 def test_invariant_to_rigid_motion_and_equivariant_to_scaling(method):
     s = model_surface(PRESETS["A"], 30, 80.0, seed=2)
     m = moved(s, euler_rotation(30, 45, -60), np.array([0.4, -1.0, 3.0]))
@@ -99,6 +102,8 @@ def test_jet_options_and_errors():
         estimate_curvature(s.vertices, s.faces, "best")
     with pytest.raises(ValueError, match="bad option"):
         estimate_curvature(s.vertices, s.faces, "edge", rings=3)
+    with pytest.raises(ValueError, match="bad option"):
+        estimate_curvature(s.vertices, s.faces, "rusinkiewicz", rings=3)
 
 
 def test_topology_is_remembered_by_content_never_stale():
@@ -170,3 +175,180 @@ def test_the_kernels_small_solve_is_numpys_whether_definite_or_not():
     work, b = a.copy(), rhs.copy()
     assert not _cholesky_solve(work, b, 15, np.empty(15))
     assert np.array_equal(work, a) and np.array_equal(b, rhs)
+
+
+# --------------------------------------------------------------------------- rusinkiewicz
+def icosphere(level):
+    """Unit sphere: the icosahedron subdivided ``level`` times, faces oriented outwards."""
+    t = (1 + 5**0.5) / 2
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]])
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
+                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
+                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+                  [8, 6, 7], [9, 8, 1]])
+    v = v / np.linalg.norm(v, axis=1)[:, None]
+    for _ in range(level):
+        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        uniq, inv = np.unique(e, axis=0, return_inverse=True)
+        mid = v[uniq].mean(axis=1)
+        mid /= np.linalg.norm(mid, axis=1)[:, None]
+        ab, bc, ca = (inv.reshape(3, -1) + len(v))
+        a, b, c = f.T
+        f = np.concatenate([np.column_stack(x) for x in
+                            ([a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca])])
+        v = np.concatenate([v, mid])
+    return v, f
+
+
+def test_rusinkiewicz_is_exact_on_a_sphere():
+    # Max's normals are exact at a vertex whose closed fan lies on a sphere, and then
+    # so is every face's tensor: K = 1/R², H = −1/R (outward normals bend away).
+    v, f = icosphere(3)
+    r = 7.0
+    e = rusinkiewicz_curvature(r * v, f)
+    np.testing.assert_allclose(e.mean, -1 / r, rtol=1e-12)
+    np.testing.assert_allclose(e.gaussian, 1 / r**2, rtol=1e-12)
+    np.testing.assert_allclose(e.k1, e.k2, atol=1e-12)
+    # the cap with inward normals: H = +1/R, exact away from the rim's one-sided fans
+    xy, faces = disk_mesh(20, 3.0)
+    cap = np.column_stack([xy, 8.0 - np.sqrt(64.0 - (xy**2).sum(axis=1))])
+    e = rusinkiewicz_curvature(cap, faces)
+    inside = np.hypot(*xy.T) < 2.5
+    np.testing.assert_allclose(e.mean[inside], 1 / 8.0, rtol=1e-11)
+    np.testing.assert_allclose(e.gaussian[inside], 1 / 64.0, rtol=1e-11)
+    assert np.all(e.k1 >= e.k2)
+
+
+def test_rusinkiewicz_error_falls_with_refinement_on_an_ellipsoid():
+    a, b, c = 6.0, 5.0, 4.0
+    errs = []
+    for level in (2, 3, 4):
+        v, f = icosphere(level)
+        x = v * [a, b, c]
+        q = (x**2 / np.array([a, b, c]) ** 4).sum(axis=1)
+        k_exact = 1 / ((a * b * c) ** 2 * q**2)
+        h_exact = ((x**2).sum(axis=1) - a * a - b * b - c * c) / (2 * (a * b * c) ** 2 * q**1.5)
+        e = rusinkiewicz_curvature(x, f)
+        errs.append((relative_rms(e.gaussian, k_exact), relative_rms(e.mean, h_exact)))
+    errs = np.array(errs)
+    assert np.all(np.diff(errs, axis=0) < 0)
+    assert errs[0, 0] / errs[1, 0] > 3 and errs[1, 0] / errs[2, 0] > 2.5  # 642, 2,562 vertices
+    np.testing.assert_allclose(errs[-1], [0.0062, 0.0033], rtol=0.1)  # 2,562 vertices
+
+
+def _rusinkiewicz_by_loops(v, f):
+    """The estimator written face by face as in the 2004 paper: the reference."""
+    n = np.zeros((len(v), 3))
+    for face in f:
+        for i in range(3):
+            p, q, s = v[face[i]], v[face[(i + 1) % 3]], v[face[(i + 2) % 3]]
+            n[face[i]] += np.cross(q - p, s - p) / ((q - p) @ (q - p) * ((s - p) @ (s - p)))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    tensor = np.zeros((len(v), 3))
+    area = np.zeros(len(v))
+    ref = np.eye(3)[np.argmin(np.abs(n), axis=1)]  # any tangent frame: eigenvalues don't care
+    e1 = np.cross(n, ref)
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    e2 = np.cross(n, e1)
+    for face in f:
+        p = v[face]
+        m = np.cross(p[1] - p[0], p[2] - p[0])
+        m /= np.linalg.norm(m)
+        t = (p[2] - p[1]) / np.linalg.norm(p[2] - p[1])
+        b = np.cross(m, t)
+        rows, rhs = [], []
+        for i in range(3):
+            j = (i + 1) % 3
+            d, dn = p[j] - p[i], n[face[j]] - n[face[i]]
+            rows += [[d @ t, d @ b, 0], [0, d @ t, d @ b]]
+            rhs += [-(dn @ t), -(dn @ b)]
+        e, ff, g = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)[0]
+        second = np.array([[e, ff], [ff, g]])
+        angles = [np.arccos(np.clip((p[(i + 1) % 3] - p[i]) @ (p[(i + 2) % 3] - p[i])
+                                    / np.linalg.norm(p[(i + 1) % 3] - p[i])
+                                    / np.linalg.norm(p[(i + 2) % 3] - p[i]), -1, 1))
+                  for i in range(3)]
+        whole = 0.5 * np.linalg.norm(np.cross(p[1] - p[0], p[2] - p[0]))
+        for i in range(3):
+            vi, j, k = face[i], (i + 1) % 3, (i + 2) % 3
+            if max(angles) > np.pi / 2:
+                w = whole / 2 if angles[i] > np.pi / 2 else whole / 4
+            else:
+                w = (np.sum((p[j] - p[i]) ** 2) / np.tan(angles[k])
+                     + np.sum((p[k] - p[i]) ** 2) / np.tan(angles[j])) / 8
+            # rotate (t, b) about m × n_v into the vertex's tangent plane
+            axis = np.cross(m, n[vi])
+            s, c = np.linalg.norm(axis), m @ n[vi]
+            if s > 0:
+                axis /= s
+                k_ = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]],
+                               [-axis[1], axis[0], 0]])
+                rot = np.eye(3) + s * k_ + (1 - c) * k_ @ k_
+            else:
+                rot = np.eye(3)
+            basis = np.array([[e1[vi] @ (rot @ t), e1[vi] @ (rot @ b)],
+                              [e2[vi] @ (rot @ t), e2[vi] @ (rot @ b)]])
+            local = basis @ second @ basis.T
+            tensor[vi] += w * local[[0, 0, 1], [0, 1, 1]]
+            area[vi] += w
+    a11, a12, a22 = (tensor / area[:, None]).T
+    return a11 * a22 - a12**2, 0.5 * (a11 + a22)
+
+
+def test_rusinkiewicz_matches_a_face_by_face_reference():
+    s = model_surface(PRESETS["A"], 8, 70.0, seed=3)  # about half its faces obtuse
+    v, f = s.vertices, s.faces
+    k, h = _rusinkiewicz_by_loops(v, f)
+    e = rusinkiewicz_curvature(v, f)
+    np.testing.assert_allclose(e.gaussian, k, rtol=0, atol=1e-9 * np.abs(k).max())
+    np.testing.assert_allclose(e.mean, h, rtol=0, atol=1e-9 * np.abs(h).max())
+
+
+def test_max_normals_and_mixed_areas():
+    # Max's normal is exact for an irregular closed fan on a sphere
+    rng = np.random.default_rng(1)
+    centre = np.array([0.3, -0.2, 5.0])
+    ang = np.sort(rng.uniform(0, 2 * np.pi, 7))
+    ring = np.column_stack([np.cos(ang), np.sin(ang), np.zeros(7)]) * rng.uniform(0.5, 1.2, (7, 1))
+    pts = np.vstack([[0.0, 0.0, 0.0], ring])
+    pts[:, 2] = centre[2] - np.sqrt(centre[2] ** 2 - ((pts[:, :2] - centre[:2]) ** 2).sum(1)
+                                    + centre[:2] @ centre[:2])
+    fan = np.array([[0, 1 + i, 1 + (i + 1) % 7] for i in range(7)])
+    expected = (centre - pts[0]) / np.linalg.norm(centre - pts[0])
+    np.testing.assert_allclose(max_vertex_normals(pts, fan)[0], expected, atol=1e-12)
+    # mixed areas: Voronoi in an acute triangle, 1/2 and 1/4 in an obtuse one
+    equilateral = np.array([[0, 0, 0], [1, 0, 0], [0.5, np.sqrt(3) / 2, 0]])
+    right = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    obtuse = np.array([[0, 0, 0], [2, 0, 0], [1, 0.3, 0]])
+    tri = np.array([[0, 1, 2]])
+    np.testing.assert_allclose(mixed_corner_areas(equilateral, tri), [[np.sqrt(3) / 12] * 3])
+    np.testing.assert_allclose(mixed_corner_areas(right, tri), [[0.25, 0.125, 0.125]])
+    np.testing.assert_allclose(mixed_corner_areas(obtuse, tri), [[0.075, 0.075, 0.15]])
+    acute = np.array([[0, 0, 0], [1.0, 0.1, 0.2], [0.3, 0.9, -0.1]])
+    np.testing.assert_allclose(mixed_corner_areas(acute, tri).sum(),
+                               0.5 * np.linalg.norm(np.cross(acute[1], acute[2])))
+    with pytest.raises(ValueError, match="degenerate face"):
+        rusinkiewicz_curvature(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.0]]), tri)
+
+
+@pytest.mark.parametrize("grid, k_err, h_err", [
+    (40, 0.1271, 0.02912),  # 5,025 vertices
+    (80, 0.03409, 0.007541),  # 20,081
+    (120, 0.01535, 0.003371),  # 45,225
+])
+def test_rusinkiewicz_golden_values_on_test_a(grid, k_err, h_err):
+    s = model_surface(PRESETS["A"], grid, None)
+    ek, eh = errors(s, rusinkiewicz_curvature(s.vertices, s.faces))
+    assert ek == pytest.approx(k_err, rel=0.03)
+    assert eh == pytest.approx(h_err, rel=0.03)
+
+
+def test_rusinkiewicz_converges_at_second_order_on_test_a():
+    h = np.array([5.0 / 40, 5.0 / 80])
+    err = []
+    for grid in (40, 80):
+        s = model_surface(PRESETS["A"], grid, None)
+        err.append(errors(s, rusinkiewicz_curvature(s.vertices, s.faces)))
+    order = np.log(np.array(err)[0] / np.array(err)[1]) / np.log(h[0] / h[1])
+    assert np.all(order > 1.7)
