@@ -117,8 +117,8 @@ class ControlPanel(QWidget):
         self.grid.setRange(4, 200)
         self.grid.setSuffix(" steps / radius")
         self.curvature = QComboBox()
-        for name, text in (("jet", "jet (auto rings)"), ("edge", "edge (paper)"),
-                           ("igl", "libigl")):
+        for name, text in (("jet", "jet (auto rings)"), ("edge", "edge (paper's text)"),
+                           ("rusinkiewicz", "rusinkiewicz (paper's code)"), ("igl", "libigl")):
             self.curvature.addItem(text, name)
         self.field = QComboBox()
         for name, text in FIELD_NAMES.items():

@@ -44,12 +44,17 @@ def test_figure_1_and_6(tmp_path, small):
 
 def test_figure_2_table(tmp_path, small):
     make_figures("2", tmp_path, small)
-    for name in ("fig2.png", "fig2_error.png", "fig2_jet.png", "fig2_jet_error.png"):
+    names = ["fig2.png"] + [f"fig2_{m}{e}.png" for m in ("edge", "rusinkiewicz", "jet")
+                            for e in ("", "_error")]
+    for name in names:
         not_blank(tmp_path / name)
     rows = read_csv(tmp_path / "fig2_table.csv")
-    assert len(rows) == 2 * 4 * 3  # densities x noise levels x estimators
+    assert len(rows) == 2 * 4 * 4  # densities x noise levels x estimators
     info = json.loads((tmp_path / "fig2.json").read_text())
-    assert set(info["best_density"]) == {"jet", "edge", "igl"}
+    assert set(info["best_density"]) == {"jet", "edge", "rusinkiewicz", "igl"}
+    assert set(info["paper_estimators_agree"]) == {"edge", "rusinkiewicz"}
+    # clean, the finer mesh is better (rusinkiewicz's per-face tensors do not resolve
+    # the bump yet on these coarse meshes: 46 % and 65 %)
     clean = [r for r in rows if r["snr_db"] == "clean" and r["estimator"] == "edge"]
     assert float(clean[1]["gaussian_rel_rms"]) < float(clean[0]["gaussian_rel_rms"])
 

@@ -20,8 +20,10 @@ __all__ = ["AccuracyRow", "measure", "curvature_table", "format_markdown", "DEFA
 
 log = logging.getLogger(__name__)
 
-#: Estimators of the table, each with its options.
-DEFAULT_METHODS: tuple[tuple[str, dict], ...] = (("jet", {}), ("edge", {}), ("igl", {}))
+#: Estimators of the table, each with its options: the default, the paper's text
+#: (``edge``), the paper's code (``rusinkiewicz``) and libigl's.
+DEFAULT_METHODS: tuple[tuple[str, dict], ...] = (
+    ("jet", {}), ("edge", {}), ("rusinkiewicz", {}), ("igl", {}))
 
 
 @dataclass(frozen=True)

@@ -186,9 +186,65 @@ PAPER_FIG2_READING = {
     70.0: "best between 20,081 and 45,225 vertices",
 }
 
+#: The estimators Fig. 2 draws, side by side: the paper's text, its code, our default.
+FIG2_ESTIMATORS: tuple[tuple[str, str], ...] = (
+    ("edge", "edge: the paper's text"),
+    ("rusinkiewicz", "rusinkiewicz: the paper's code"),
+    ("jet", "jet: the default"),
+)
+
+
+def _snr_label(snr: float | None) -> str:
+    return "no noise" if snr is None else f"{snr:g} dB"
+
+
+def _fig2_plot(rows: list, snrs: Sequence[float | None], path: Path) -> Path:
+    """K and H errors against the density, one column per estimator of :data:`FIG2_ESTIMATORS`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    counts = sorted({r.n_vertices for r in rows})
+    fig, axes = plt.subplots(2, len(FIG2_ESTIMATORS), figsize=(4.2 * len(FIG2_ESTIMATORS), 7.4),
+                             sharex=True, sharey="row", squeeze=False)
+    colours = {None: "black", 90.0: "tab:blue", 80.0: "tab:green", 70.0: "tab:red"}
+    for col, (family, title) in enumerate(FIG2_ESTIMATORS):
+        for row, (attr, name) in enumerate((("gaussian_rel_rms", "K"), ("mean_rel_rms", "H"))):
+            ax = axes[row, col]
+            for snr in snrs:
+                pts = sorted((r.n_vertices, 100 * getattr(r, attr)) for r in rows
+                             if r.method.startswith(family) and r.snr_db == snr)
+                x, y = zip(*pts, strict=True)
+                ax.plot(x, y, "o-", color=colours.get(snr), label=_snr_label(snr))
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xticks(counts, [f"{c:,}" for c in counts])
+            ax.minorticks_off()
+            ax.grid(alpha=0.3, which="both")
+            if row == 0:
+                ax.set_title(title, fontsize=11)
+            else:
+                ax.set_xlabel("vertices")
+            if col == 0:
+                ax.set_ylabel(f"{name} error, relative RMS (%)")
+    axes[0, 0].legend(title="SNR", fontsize=9)
+    fig.suptitle("Fig. 2 — curvature error against the exact curvature on test A "
+                 "(r < 4.5 mm), by mesh density and noise", fontsize=12)
+    fig.tight_layout()
+    fig.savefig(path, dpi=160)
+    plt.close(fig)
+    return path
+
 
 def figure_2(out: Path, opt: FigureOptions) -> list[Path]:
-    """Gaussian curvature maps for three densities × SNR 70/90 dB, errors, and the table."""
+    """Curvature errors by density and noise, and the paper's K maps (70 and 90 dB).
+
+    ``fig2.png`` plots the K and H errors of ``edge``, ``rusinkiewicz`` and ``jet``
+    side by side; ``fig2_<estimator>.png`` are the paper's maps (three densities ×
+    70/90 dB) and ``fig2_<estimator>_error.png`` their errors; ``fig2_table.csv``
+    holds every estimator's errors, ``fig2.json`` the best density of each.
+    """
     from .render import Panel, save_page
 
     snrs = (None, 90.0, 80.0, 70.0)
@@ -196,10 +252,11 @@ def figure_2(out: Path, opt: FigureOptions) -> list[Path]:
     prog = Progress(len(cells), "fig2")
     results = _map(_fig2_cell, cells, opt.jobs, prog)
     by = {(r["grid"], r["snr"]): r for r in results}
-    paths = []
+    rows = [row for r in results for row in r["rows"]]
+    paths = [_fig2_plot(rows, snrs, out / "fig2.png")]
     exact_all = np.concatenate([r["exact"] for r in results])
     kclim = _clim(exact_all)
-    for method, label in (("edge", "paper's estimator (edge)"), ("jet", "jet (default)")):
+    for method, label in FIG2_ESTIMATORS:
         maps, errs = [], []
         for snr in (70.0, 90.0):
             for g in opt.grids:
@@ -212,19 +269,17 @@ def figure_2(out: Path, opt: FigureOptions) -> list[Path]:
                 errs.append(Panel(r["vertices"], r["faces"], e,
                                   f"{n:,} vertices, {snr:g} dB", "K − K exact (1/mm²)",
                                   (-0.05, 0.05), "RdBu_r", top=True))
-        suffix = "" if method == "edge" else "_jet"
-        paths.append(save_page(maps, out / f"fig2{suffix}.png", len(opt.grids),
+        paths.append(save_page(maps, out / f"fig2_{method}.png", len(opt.grids),
                                f"Fig. 2 — Gaussian curvature, {label}"))
-        paths.append(save_page(errs, out / f"fig2{suffix}_error.png", len(opt.grids),
+        paths.append(save_page(errs, out / f"fig2_{method}_error.png", len(opt.grids),
                                f"Fig. 2 — error against the exact curvature, {label}"))
-    rows = [row for r in results for row in r["rows"]]
     paths.append(_write_csv(
         out / "fig2_table.csv",
         ["n_vertices", "snr_db", "estimator", "gaussian_rel_rms", "mean_rel_rms"],
         [[r.n_vertices, "clean" if r.snr_db is None else r.snr_db, r.method,
           f"{r.gaussian_rel_rms:.6g}", f"{r.mean_rel_rms:.6g}"] for r in rows]))
     best: dict[str, dict[str, object]] = {}
-    for family in ("jet", "edge", "igl"):
+    for family, _ in DEFAULT_METHODS:
         best[family] = {}
         for snr in snrs:
             cand = [r for r in rows if r.method.startswith(family) and r.snr_db == snr]
@@ -232,16 +287,14 @@ def figure_2(out: Path, opt: FigureOptions) -> list[Path]:
             key = "clean" if snr is None else f"{snr:g}"
             best[family][key] = {"n_vertices": winner.n_vertices,
                                  "gaussian_rel_rms": winner.gaussian_rel_rms}
-    edge_best = best["edge"]
-    agree = {
-        "90 dB (paper: densest best)": edge_best["90"]["n_vertices"] == max(
-            r.n_vertices for r in rows),
-        "70 dB (paper: between 20,081 and 45,225)": edge_best["70"]["n_vertices"] in (
-            20081, 45225),
-    }
+    counts = sorted({r.n_vertices for r in rows})
+    agree = {family: {
+        "90 dB (paper: densest best)": best[family]["90"]["n_vertices"] == counts[-1],
+        "70 dB (paper: between the two densest)": best[family]["70"]["n_vertices"] in counts[-2:],
+    } for family in ("edge", "rusinkiewicz")}
     paths.append(_write_json(out / "fig2.json", {"best_density": best,
                                                  "paper_reading": PAPER_FIG2_READING,
-                                                 "paper_estimator_agrees": agree}))
+                                                 "paper_estimators_agree": agree}))
     return paths
 
 
