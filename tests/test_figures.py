@@ -93,3 +93,25 @@ def test_figure_bad_input(tmp_path, capsys):
     assert main(["figure", "1", "--out", "/proc/nope/x", "--grid", "8"]) == 2
     assert "cannot create" in capsys.readouterr().err
     assert main(["figure", "4", "--out", str(tmp_path), "--steps", "1"]) == 2
+
+
+def test_curvature_table_by_density(capsys):
+    from lbcore.paper.accuracy import AccuracyRow, format_by_density
+
+    rows = [AccuracyRow(n, snr, m, k, h, 0.0) for n, snr, m, k, h in [
+        (100, None, "jet(rings=2)", 0.02, 0.010), (400, None, "jet(rings=2)", 0.01, 0.001),
+        (100, 90.0, "jet(rings=3)", 0.03, 0.020), (400, 90.0, "jet(rings=5)", 0.04, 0.002),
+        (100, None, "edge", 0.50, 0.300), (400, None, "edge", 0.25, 0.400),
+        (100, 90.0, "edge", 0.60, 0.500), (400, 90.0, "edge", 0.70, 0.600)]]
+    k = format_by_density(rows).splitlines()
+    assert k[0] == "K error % at 100 / 400 vertices"
+    assert k[2] == "| estimator | clean | 90 dB |"
+    assert k[4] == "| `jet` | 2.00 / **1.00** | **3.00** / 4.00 |"
+    assert k[5] == "| `edge` | 50.00 / **25.00** | **60.00** / 70.00 |"
+    assert format_by_density(rows, "mean").splitlines()[5] == (
+        "| `edge` | **30.00** / 40.00 | **50.00** / 60.00 |")
+    with pytest.raises(ValueError, match="quantity must be"):
+        format_by_density(rows, "thickness")
+    assert main(["curvature-table", "--grids", "6", "--snrs", "clean", "--by-density"]) == 0
+    out = capsys.readouterr().out
+    assert "| rusinkiewicz |" in out and "| `rusinkiewicz` |" in out and "H error %" in out

@@ -34,11 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--grids", default="40,80,120", help="lattice sizes (default: the paper's)")
     t.add_argument("--snrs", default="clean,90,80,70", help="noise levels in dB, or 'clean'")
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--by-density", action="store_true",
+                   help="also print K and H errors with the densities side by side (Fig. 2)")
     t.set_defaults(run=_curvature_table)
 
 
 def _curvature_table(args: argparse.Namespace) -> int:
-    from ..paper.accuracy import curvature_table, format_markdown
+    from ..paper.accuracy import curvature_table, format_by_density, format_markdown
 
     try:
         grids = [int(g) for g in args.grids.split(",")]
@@ -46,7 +48,12 @@ def _curvature_table(args: argparse.Namespace) -> int:
     except ValueError:
         raise UsageError("--grids takes integers and --snrs numbers or 'clean', "
                          "comma-separated") from None
-    print(format_markdown(curvature_table(grids, snrs, seed=args.seed)))
+    rows = curvature_table(grids, snrs, seed=args.seed)
+    print(format_markdown(rows))
+    if args.by_density:
+        for quantity in ("gaussian", "mean"):
+            print()
+            print(format_by_density(rows, quantity))
     return 0
 
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .estimators import CurvatureEstimate, _first_neighbour_direction, _tangent_frames
+from .estimators import CurvatureEstimate, _edges, _first_neighbour_direction, _tangent_frames
 
 __all__ = ["max_vertex_normals", "mixed_corner_areas", "rusinkiewicz_curvature"]
 
@@ -191,7 +191,7 @@ def rusinkiewicz_curvature(vertices: np.ndarray, faces: np.ndarray) -> Curvature
     ef, ff, gf = np.linalg.solve(gram, rhs[..., None])[..., 0].T  # (f,) each
 
     # 3. into each corner's vertex frame, weighted by the corner's mixed area
-    e1, e2 = _tangent_frames(normals, _first_neighbour_direction(vertices, faces))
+    e1, e2 = _tangent_frames(normals, _first_neighbour_direction(vertices, faces, _edges(faces)))
     nv = normals[faces]  # (f, 3, 3)
     rt, rb = _rotate_frames(t[:, None], b[:, None], m[:, None], nv)  # (f, 3, 3)
     u1, v1 = _dot(e1[faces], rt), _dot(e1[faces], rb)

@@ -16,7 +16,8 @@ from ..curvature import CurvatureEstimate, estimate_curvature, relative_rms
 from ..model import PRESETS, CorneaParams
 from ..surface import Surface, model_surface
 
-__all__ = ["AccuracyRow", "measure", "curvature_table", "format_markdown", "DEFAULT_METHODS"]
+__all__ = ["AccuracyRow", "measure", "curvature_table", "format_markdown", "format_by_density",
+           "DEFAULT_METHODS"]
 
 log = logging.getLogger(__name__)
 
@@ -109,4 +110,42 @@ def format_markdown(rows: list[AccuracyRow]) -> str:
         snr = "clean" if r.snr_db is None else f"{r.snr_db:g} dB"
         out.append(f"| {r.n_vertices:,} | {snr} | {r.method} | {100 * r.gaussian_rel_rms:.2f} "
                    f"| {100 * r.mean_rel_rms:.2f} | {r.seconds:.1f} |")
+    return "\n".join(out)
+
+
+def format_by_density(rows: list[AccuracyRow], quantity: str = "gaussian") -> str:
+    """One estimator × noise level a cell, the densities side by side (Fig. 2's reading).
+
+    Parameters
+    ----------
+    rows : the table's rows.
+    quantity : ``"gaussian"`` (K) or ``"mean"`` (H).
+
+    Returns
+    -------
+    str
+        A Markdown table: a row per estimator (its name without options), a column
+        per noise level, each cell the errors in per cent at the densities in
+        increasing order, the lowest in bold.
+    """
+    if quantity not in ("gaussian", "mean"):
+        raise ValueError(f"quantity must be 'gaussian' or 'mean', got {quantity!r}")
+    attr = f"{quantity}_rel_rms"
+    families = list(dict.fromkeys(r.method.split("(")[0] for r in rows))
+    snrs = list(dict.fromkeys(r.snr_db for r in rows))
+    counts = sorted({r.n_vertices for r in rows})
+    name = "K" if quantity == "gaussian" else "H"
+    heads = ["clean" if s is None else f"{s:g} dB" for s in snrs]
+    out = [f"{name} error % at {' / '.join(f'{c:,}' for c in counts)} vertices", "",
+           "| estimator | " + " | ".join(heads) + " |",
+           "| --- |" + " --- |" * len(snrs)]
+    for fam in families:
+        cells = []
+        for snr in snrs:
+            err = {r.n_vertices: 100 * getattr(r, attr) for r in rows
+                   if r.method.split("(")[0] == fam and r.snr_db == snr}
+            best = min(err, key=err.get)
+            cells.append(" / ".join(f"**{err[c]:.2f}**" if c == best else f"{err[c]:.2f}"
+                                    for c in counts if c in err))
+        out.append(f"| `{fam}` | " + " | ".join(cells) + " |")
     return "\n".join(out)
