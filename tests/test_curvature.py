@@ -54,7 +54,7 @@ def test_default_estimator_meets_the_accuracy_targets(grid, snr, bound_k, bound_
     assert ek <= bound_k and eh <= bound_h
 
 
-def test_paper_estimator_golden_values():
+def test_edge_estimator_golden_values():
     s = model_surface(PRESETS["A"], 80, None)
     ek, eh = errors(s, edge_curvature(s.vertices, s.faces))
     assert ek == pytest.approx(0.0091, abs=0.001)
