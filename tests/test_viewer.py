@@ -90,6 +90,17 @@ def test_moving_a_slider_changes_the_view_where_the_bump_is(window, qtbot):
     assert near > 10 and near > 3 * far
 
 
+def test_every_estimator_is_offered_and_the_paper_code_runs(window, qtbot):
+    from lbcore.curvature import ESTIMATORS
+
+    box = window.controls.curvature
+    assert {box.itemData(i) for i in range(box.count())} == set(ESTIMATORS)
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        box.setCurrentIndex(box.findData("rusinkiewicz"))
+    assert window.curvature.method == "rusinkiewicz"
+    assert "paper's code" in box.currentText()
+
+
 def test_k_change_reuses_the_eigenbasis(window, qtbot, monkeypatch):
     import lbcore.eigen.solve as es
 
