@@ -347,6 +347,22 @@ class _Krylov:
         return res <= np.maximum(tol * np.abs(theta), floor)
 
 
+def _room(n: int, block: int, known: tuple[np.ndarray, np.ndarray] | None, limit: int,
+          pairs: int, name: str) -> int:
+    """``limit`` cut to what an ``n``-row basis holds; ValueError if ``pairs`` do not fit.
+
+    The basis keeps two blocks beyond its limit and the known vectors before it, all
+    of them independent columns of ``n`` rows: on a problem that small a Krylov
+    method has nothing to gain over a dense eigensolve.
+    """
+    p0 = 0 if known is None else len(np.atleast_1d(known[0]))
+    room = n - 2 * block - p0
+    if room < pairs + block:
+        raise ValueError(f"{name}: {n} unknowns leave no room for a Krylov basis of "
+                         f"{pairs} pairs in blocks of {block}; solve densely")
+    return min(limit, room)
+
+
 def block_lanczos(
     apply: Callable[[np.ndarray], np.ndarray],
     n: int,
@@ -423,6 +439,7 @@ def block_lanczos(
     b = int(block)
     limit = int(max_basis or min(n, max(6 * k, k + 1200) + 8 * b))
     limit = max(limit, min(n, k + b))
+    limit = _room(n, b, known, limit, k, "block Lanczos")
     kry = _Krylov(apply, n, b, limit, seed, known, products)
     p0 = kry.p0
     known_theta, known_vecs = kry.known_theta, kry.basis[:, :p0]
@@ -548,6 +565,7 @@ def interval_lanczos(
     elif expected is None:
         raise ValueError("a deferred target needs the expected count")
     limit = int(min(n, max_basis or 8 * expected + 40 * b))
+    limit = _room(n, b, known, limit, expected, "interval Lanczos")
     kry = _Krylov(apply, n, b, limit, seed, known, products)
     p0 = kry.p0
     # Pairs converge at a steady rate once they start (about 0.8 per Krylov vector, after

@@ -503,7 +503,7 @@ def sliced_eigenpairs(
     # Slice 0 starts at once on a cut from Weyl's law (or last time's, same mesh) while
     # another thread counts the inertias (its count is needed only at its first check).
     if seen:
-        first, first_count = seen["inner"][0], seen["first_count"]
+        first, first_count = seen["first"], seen["first_count"]
     else:
         first, first_count = _weyl(int(k), area) * _fractions(s)[0], int(k * _fractions(s)[0])
     guess = (-1.0 / area, first, first_count)
@@ -550,8 +550,10 @@ def sliced_eigenpairs(
                                lambda: bounds(0), known,
                                block, tol, seed, halted, True, lambda c: columns(0, c))]
         cuts, counts = planned.result()
+        # Slice 0's top cut is remembered apart from the inner ones: with one slice
+        # there is no inner cut, and slice 0's top is the band's top.
         remember = {"inner": tuple(float(c) for c in cuts[1:-1]), "top": float(cuts[-1]),
-                    "first_count": int(counts[1])}
+                    "first": float(cuts[1]), "first_count": int(counts[1])}
         _memory.put(key, {("cuts", int(k), s): remember})
         log.debug("slicing: cuts %s, counts %s, %d threads, %.3f s", np.round(cuts, 4),
                   counts, threads, time.perf_counter() - t0)
@@ -596,6 +598,6 @@ def sliced_eigenpairs(
         placed = [_cut_at(lam_all, int(c)) for c in target[1:-1]]
         inner = tuple(cut for cut, _ in placed)
         if all(np.diff(inner) > 0):
-            remember.update(inner=inner, first_count=placed[0][1])
+            remember.update(inner=inner, first=inner[0], first_count=placed[0][1])
             _memory.put(key, {("cuts", int(k), s): remember})
     return lam, phi, SliceReport(cuts, counts, np.array(solves), res)

@@ -13,9 +13,10 @@ CHOLMOD's Cholesky, through ``cholespy``, factorises it): the default where MKL
 is not installed. ``arpack`` is scipy's ``eigsh`` (implicitly restarted Lanczos)
 on that Cholesky factor, the method the paper's Matlab ``eigs`` and LaPy use.
 ``dense`` is LAPACK on the full matrix, for small meshes and tests. Speeds
-side by side: ``benchmarks/eigensolve.py`` and the README. Should ``slice`` or
-``block`` ever fail, the next method down runs instead (with a warning) and
-``Eigenbasis.solver`` names it.
+side by side: ``benchmarks/eigensolve.py`` and the README. Should a method fail in any
+way (an exception other than :class:`Cancelled`), the next one down the list
+``slice → block → arpack → dense`` runs instead, the failure logged once as a
+warning, and ``Eigenbasis.solver`` names the method that succeeded.
 """
 
 from __future__ import annotations
@@ -34,13 +35,17 @@ from . import slicing
 from .block_lanczos import Cancelled, block_lanczos
 from .factors import CholeskyFactor
 
-__all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "solve_eigenbasis",
+__all__ = ["Eigenbasis", "SOLVERS", "DEFAULT_SOLVER", "DENSE_FALLBACK_LIMIT", "solve_eigenbasis",
            "Cancelled", "residuals"]
 
 log = logging.getLogger(__name__)
 
 SOLVERS = ("slice", "block", "arpack", "dense")
 DEFAULT_SOLVER = "slice" if slicing.available() else "block"
+#: Meshes up to this many unknowns are solved densely when ``slice`` or ``block`` is asked for.
+DENSE_SIZE = 1500
+#: Largest mesh the fallback chain hands to ``dense`` (an n × n matrix: 290 MB at 6,000).
+DENSE_FALLBACK_LIMIT = 6000
 
 
 @dataclass(frozen=True)
@@ -94,7 +99,7 @@ def _arpack(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int) -> tuple[np.ndar
 def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int, neumann: bool,
            progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
            stop: Callable[[], bool] | None = None,
-           ) -> tuple[np.ndarray, np.ndarray, str]:
+           ) -> tuple[np.ndarray, np.ndarray]:
     sigma = -1.0 / m.sum()
     root = np.sqrt(m)[:, None]
     factor = CholeskyFactor(c - sigma * sp.diags(m))
@@ -110,14 +115,10 @@ def _block(c: sp.csc_matrix, m: np.ndarray, k: int, seed: int, neumann: bool,
         def relay(theta: np.ndarray, y: np.ndarray) -> None:
             progress(sigma + 1.0 / theta, y / root)
 
-    try:
-        theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed, known=known,
-                                         progress=relay, stop=stop)
-    except RuntimeError as exc:  # never seen on cornea meshes; ARPACK restarts instead
-        log.warning("%s; falling back to ARPACK", exc)
-        return (*_arpack(c, m, k, seed), "arpack")
+    theta, y, solves = block_lanczos(apply, c.shape[0], k, seed=seed, known=known,
+                                     progress=relay, stop=stop)
     log.debug("block Lanczos: %d solves for %d pairs", solves, k)
-    return sigma + 1.0 / theta, y / root, "block"
+    return sigma + 1.0 / theta, y / root
 
 
 def _dense(c: sp.csc_matrix, m: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -172,32 +173,51 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         )
     if solver not in SOLVERS:
         raise ValueError(f"unknown eigensolver {solver!r}; allowed: {', '.join(SOLVERS)}")
-    used = solver
-    if solver == "dense" or (solver in ("slice", "block") and n <= 1500):
-        vals, vecs = _dense(c, m, int(k))
-        used = "dense"
-    elif solver in ("slice", "block"):
-        partial = None
-        if progress is not None:
-            def partial(vals: np.ndarray, vecs: np.ndarray, res: np.ndarray | None = None
-                        ) -> None:
-                progress(_finish(ops, c, m, vals, vecs, f"{solver} (partial)", res))
+    k = int(k)
+    if solver == "dense" or (solver in ("slice", "block") and n <= DENSE_SIZE):
+        return _finish(ops, c, m, *_dense(c, m, k), "dense")
+    neumann = ops.boundary == "neumann"
+    # The chain from the method asked for down: on any failure of one (but a
+    # cancellation) the next runs, and the failure is logged once.
+    chain = SOLVERS[SOLVERS.index(solver):]
+    if solver != "dense" and n > DENSE_FALLBACK_LIMIT:
+        chain = chain[:-1]  # a dense matrix of that size would not fit: the failure stands
+    for i, used in enumerate(chain):
+        try:
+            return _run(used, ops, c, m, k, seed, neumann, progress, stop, allocate)
+        except Cancelled:
+            raise
+        except Exception as exc:  # noqa: BLE001 - any failure of a method: the next one
+            if i + 1 == len(chain):
+                raise
+            log.warning("eigensolver %r failed (%s: %s); %r instead", used,
+                        type(exc).__name__, exc, chain[i + 1])
+    raise AssertionError("unreachable")  # pragma: no cover - the chain ends in dense
 
-        neumann = ops.boundary == "neumann"
-        if solver == "slice":
-            try:
-                vals, vecs, report = slicing.sliced_eigenpairs(c, m, int(k), neumann, seed=seed,
-                                                               progress=partial, stop=stop,
-                                                               allocate=allocate)
-                log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
-                return _finish(ops, c, m, vals, vecs, used, report.residuals)
-            except RuntimeError as exc:  # MKLUnavailable included
-                log.warning("spectrum slicing failed (%s); block Lanczos instead", exc)
-                used = "block"
-        if used == "block":
-            vals, vecs, used = _block(c, m, int(k), seed, neumann, partial, stop)
+
+def _run(used: str, ops: Operators, c: sp.csc_matrix, m: np.ndarray, k: int, seed: int,
+         neumann: bool, progress: Callable[[Eigenbasis], None] | None,
+         stop: Callable[[], bool] | None,
+         allocate: Callable[[tuple[int, int]], np.ndarray] | None) -> Eigenbasis:
+    """One method of :data:`SOLVERS` on the restricted pencil, finished."""
+    partial = None
+    if progress is not None and used in ("slice", "block"):
+        def partial(vals: np.ndarray, vecs: np.ndarray, res: np.ndarray | None = None
+                    ) -> None:
+            progress(_finish(ops, c, m, vals, vecs, f"{used} (partial)", res))
+
+    if used == "slice":
+        vals, vecs, report = slicing.sliced_eigenpairs(c, m, k, neumann, seed=seed,
+                                                       progress=partial, stop=stop,
+                                                       allocate=allocate)
+        log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
+        return _finish(ops, c, m, vals, vecs, used, report.residuals)
+    if used == "block":
+        vals, vecs = _block(c, m, k, seed, neumann, partial, stop)
+    elif used == "arpack":
+        vals, vecs = _arpack(c, m, k, seed)
     else:
-        vals, vecs = _arpack(c, m, int(k), seed)
+        vals, vecs = _dense(c, m, k)
     return _finish(ops, c, m, vals, vecs, used)
 
 
