@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 from pathlib import Path
 
 from ..analysis import Settings
@@ -27,6 +28,9 @@ __all__ = [
     "UsageError",
     "number",
     "triple",
+    "number_list",
+    "int_list",
+    "NEGATIVE_VALUES",
     "parse_assignment",
     "curvature_option",
     "add_surface_options",
@@ -40,11 +44,26 @@ class UsageError(Exception):
     """A user mistake: reported as one line, exit status 2."""
 
 
+#: A token that starts like a negative number (``-10``, ``-.5``, ``-1e-3``, ``-10,30,60``,
+#: ``-5,clean``): a value, since no option of ours starts with a digit.
+NEGATIVE_VALUES = re.compile(r"-\.?\d.*", re.DOTALL)
+
+
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit status 2."""
+    """An argument parser whose errors are one line and exit status 2.
+
+    A token that starts like a negative number, comma lists included
+    (``--rotate -10,30,60``, ``--translate -1,2,0.5``, ``--snr -5``), is a value, never
+    an option (argparse itself only takes a plain ``-10`` or ``-0.5`` as one).
+    """
 
     def error(self, message: str) -> None:  # noqa: D102 - argparse's hook
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def _parse_optional(self, arg_string: str):  # noqa: ANN202 - argparse's hook
+        if NEGATIVE_VALUES.fullmatch(arg_string):
+            return None  # a positional-like value, argparse's own answer for "-10"
+        return super()._parse_optional(arg_string)
 
 
 def number(text: str) -> float:
@@ -56,6 +75,24 @@ def number(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
     return value
+
+
+def number_list(text: str) -> tuple[float, ...]:
+    """One or more comma-separated finite floats (argparse type), e.g. ``-1,2,0.5``."""
+    parts = [p.strip() for p in text.split(",")]
+    if not text.strip() or any(not p for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r} must be comma-separated numbers")
+    return tuple(number(p) for p in parts)
+
+
+def int_list(text: str) -> tuple[int, ...]:
+    """One or more comma-separated integers (argparse type), e.g. ``5,10,25``."""
+    out = []
+    for value in number_list(text):
+        if not value.is_integer():
+            raise argparse.ArgumentTypeError(f"{text!r} must be comma-separated integers")
+        out.append(int(value))
+    return tuple(out)
 
 
 def triple(text: str) -> tuple[float, float, float]:
