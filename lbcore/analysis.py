@@ -24,6 +24,7 @@ from .curvature import DEFAULT_METHOD, CurvatureEstimate, estimate_curvature, re
 from .eigen import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
 from .model import PRESETS, CorneaParams
 from .operators import Operators, assemble
+from .reconstruction import Reconstruction, prepare
 from .spectral import DNA_BANDWIDTH, dna_distance, project, reconstruct, shape_dna
 from .surface import Surface, euler_rotation, model_surface, moved, scaled
 
@@ -188,12 +189,45 @@ class Analysis:
     def _coordinate_coefficients(self) -> np.ndarray:
         return project(self.eigenbasis.vectors, self.mass, self.surface.vertices)
 
-    def reconstruction(self, k: int) -> np.ndarray:
+    @cached_property
+    def _reconstructions(self) -> dict[tuple[str, str], Reconstruction]:
+        return {}
+
+    def reconstructor(self, basis: str = "neumann", target: str = "coordinates"
+                      ) -> Reconstruction:
+        """The surface ready to be rebuilt with a basis and target (:mod:`lbcore.reconstruction`).
+
+        As many modes as this analysis has; the eigenbasis is reused where the basis's
+        boundary condition is the analysis's own, else the other one is solved (once,
+        then kept).
+
+        Raises
+        ------
+        ValueError
+            For an unknown basis or target.
+        """
+        key = (basis, target)
+        if key not in self._reconstructions:
+            same = self.operators.boundary == ("neumann" if basis == "neumann" else "dirichlet")
+            solver = self.settings.solver if self.settings else DEFAULT_SOLVER
+            seed = self.settings.seed if self.settings else 0
+            self._reconstructions[key] = prepare(
+                self.surface.vertices, self.surface.faces, basis, target, self.eigenbasis.k,
+                solver=solver, seed=seed, operators=self.operators if same else None,
+                eigenbasis=self.eigenbasis if same else None)
+        return self._reconstructions[key]
+
+    def reconstruction(self, k: int, basis: str | None = None,
+                       target: str = "coordinates") -> np.ndarray:
         """Vertex positions rebuilt from the first ``k`` modes, shape (n, 3), mm.
 
-        Reuses the eigenbasis (a matrix product, no eigensolve).
+        By default the paper's: the coordinates expanded in the analysis's own modes (a
+        matrix product on the eigenbasis, no eigensolve). Other bases and targets (one of
+        :data:`lbcore.reconstruction.BASES` and ``TARGETS``): see :meth:`reconstructor`.
         """
-        return reconstruct(self.eigenbasis.vectors, self._coordinate_coefficients, k)
+        if target == "coordinates" and basis in (None, self.operators.boundary):
+            return reconstruct(self.eigenbasis.vectors, self._coordinate_coefficients, k)
+        return self.reconstructor(basis or self.operators.boundary, target).positions(k)
 
     def spectrum(self, name: str) -> np.ndarray:
         """The field's spectrum ``Φᵀ B f``, shape (k,); index 0 is φ0's coefficient."""

@@ -179,13 +179,22 @@ class Reconstruction:
 
     def positions(self, k: int) -> np.ndarray:
         """Vertex positions rebuilt from ``k`` modes, shape (n, 3), mm."""
-        f = self.field(k)
+        return self.place(self.field(k))
+
+    def place(self, field: np.ndarray) -> np.ndarray:
+        """Vertex positions from a rebuilt field (``offset + Φ_k ĉ_k``), shape (n, 3), mm.
+
+        The field itself for ``coordinates``; for ``residual`` the vertices' own ``x, y``
+        with ``z`` the sphere's cap plus the elevation. (A viewer that updates the sum
+        of modes incrementally as ``k`` moves calls this on its sum.)
+        """
+        f = np.asarray(field, dtype=float)
         if self.target == "coordinates":
             return f
         s = self.sphere
         assert s is not None
         out = self.vertices.copy()
-        out[:, 2] = _cap(s, self.vertices) + s.facing * f[:, 0]
+        out[:, 2] = _cap(s, self.vertices) + s.facing * f.reshape(len(out), -1)[:, 0]
         return out
 
 

@@ -36,6 +36,7 @@ __all__ = [
     "add_surface_options",
     "add_analysis_options",
     "settings_from_args",
+    "surface_settings",
     "check_writable",
 ]
 
@@ -156,8 +157,8 @@ def add_analysis_options(p: argparse.ArgumentParser, k: int = 100) -> None:
                    help=f"eigensolver (default {DEFAULT_SOLVER})")
 
 
-def settings_from_args(args: argparse.Namespace) -> Settings:
-    """The :class:`Settings` the surface and analysis options describe."""
+def surface_settings(args: argparse.Namespace) -> Settings:
+    """The :class:`Settings` the surface options describe (the analysis ones at defaults)."""
     params = PRESETS[args.preset]
     if args.sets:
         params = params.with_values(**dict(args.sets))
@@ -167,10 +168,15 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
         grid = args.grid
     else:
         grid = 80
-    return Settings(
-        params=params, grid=grid, snr_db=args.snr, snr_mode=args.snr_mode, seed=args.seed,
-        rotate=args.rotate, translate=args.translate, scale=args.scale, k=args.k,
-        curvature=args.curvature, curvature_options=tuple(args.curv_opts),
+    return Settings(params=params, grid=grid, snr_db=args.snr, snr_mode=args.snr_mode,
+                    seed=args.seed, rotate=args.rotate, translate=args.translate,
+                    scale=args.scale)
+
+
+def settings_from_args(args: argparse.Namespace) -> Settings:
+    """The :class:`Settings` the surface and analysis options describe."""
+    return surface_settings(args).with_changes(
+        k=args.k, curvature=args.curvature, curvature_options=tuple(args.curv_opts),
         boundary=args.boundary, solver=args.solver,
     )
 
