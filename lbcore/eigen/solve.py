@@ -15,8 +15,10 @@ on that Cholesky factor, the method the paper's Matlab ``eigs`` and LaPy use.
 ``dense`` is LAPACK on the full matrix, for small meshes and tests. Speeds
 side by side: ``benchmarks/eigensolve.py`` and the README. Should a method fail in any
 way (an exception other than :class:`Cancelled`), the next one down the list
-``slice → block → arpack → dense`` runs instead, the failure logged once as a
-warning, and ``Eigenbasis.solver`` names the method that succeeded.
+``slice → block → arpack → dense`` runs instead (``dense`` only up to
+:data:`DENSE_FALLBACK_LIMIT` unknowns), the failure logged once as a warning, and
+``Eigenbasis.solver`` names the method that succeeded. The Krylov back-ends refuse a
+problem too small for their basis with a ValueError, which the chain passes over.
 """
 
 from __future__ import annotations
