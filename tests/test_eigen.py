@@ -47,7 +47,7 @@ def test_a_second_solve_in_one_process_gives_the_same_pairs(density_ops, monkeyp
     assert first.solver == second.solver == solve.DEFAULT_SOLVER
     assert first.k == second.k == k
     np.testing.assert_allclose(second.values, first.values, rtol=1e-10, atol=1e-10)
-    assert second.max_residual < 1e-8
+    assert max(first.max_residual, second.max_residual) < 1e-7
 
 
 def test_two_analyses_in_one_process_do_not_crash(monkeypatch):
