@@ -53,6 +53,11 @@ def test_a_second_solve_in_one_process_gives_the_same_pairs(density_ops, monkeyp
 def test_two_analyses_in_one_process_do_not_crash(monkeypatch):
     monkeypatch.setattr(slicing, "_memory", slicing._Memory())
     a = analyze(Settings(grid=40, k=10))
+    c, m = a.operators.restricted()
+    slices = slicing.default_slices(10, slicing._workers(None))
+    seen = slicing._memory.get(slicing._Memory.key(slicing._Pencil(c, m)))[("cuts", 10, slices)]
+    if slices == 1:  # no inner cut; slice 0's top cut is the band's top
+        assert seen["inner"] == () and seen["first"] == seen["top"] and seen["first_count"] >= 10
     b = analyze(Settings(grid=40, k=10))
     assert a.eigenbasis.solver == b.eigenbasis.solver == "slice"
     np.testing.assert_allclose(b.eigenbasis.values, a.eigenbasis.values, rtol=1e-10, atol=1e-12)
