@@ -190,11 +190,11 @@ class Analysis:
         return project(self.eigenbasis.vectors, self.mass, self.surface.vertices)
 
     @cached_property
-    def _reconstructions(self) -> dict[tuple[str, str], Reconstruction]:
+    def _reconstructions(self) -> dict[tuple[str, str, str], Reconstruction]:
         return {}
 
-    def reconstructor(self, basis: str = "neumann", target: str = "coordinates"
-                      ) -> Reconstruction:
+    def reconstructor(self, basis: str = "neumann", target: str = "coordinates",
+                      base: str = "sphere") -> Reconstruction:
         """The surface ready to be rebuilt with a basis and target (:mod:`lbcore.reconstruction`).
 
         As many modes as this analysis has; the eigenbasis is reused where the basis's
@@ -204,21 +204,21 @@ class Analysis:
         Raises
         ------
         ValueError
-            For an unknown basis or target.
+            For an unknown basis, target or base shape.
         """
-        key = (basis, target)
+        key = (basis, target, base)
         if key not in self._reconstructions:
             same = self.operators.boundary == ("neumann" if basis == "neumann" else "dirichlet")
             solver = self.settings.solver if self.settings else DEFAULT_SOLVER
             seed = self.settings.seed if self.settings else 0
             self._reconstructions[key] = prepare(
                 self.surface.vertices, self.surface.faces, basis, target, self.eigenbasis.k,
-                solver=solver, seed=seed, operators=self.operators if same else None,
+                base=base, solver=solver, seed=seed, operators=self.operators if same else None,
                 eigenbasis=self.eigenbasis if same else None)
         return self._reconstructions[key]
 
     def reconstruction(self, k: int, basis: str | None = None,
-                       target: str = "coordinates") -> np.ndarray:
+                       target: str = "coordinates", base: str = "sphere") -> np.ndarray:
         """Vertex positions rebuilt from the first ``k`` modes, shape (n, 3), mm.
 
         By default the paper's: the coordinates expanded in the analysis's own modes (a
@@ -227,7 +227,8 @@ class Analysis:
         """
         if target == "coordinates" and basis in (None, self.operators.boundary):
             return reconstruct(self.eigenbasis.vectors, self._coordinate_coefficients, k)
-        return self.reconstructor(basis or self.operators.boundary, target).positions(k)
+        return self.reconstructor(basis or self.operators.boundary, target,
+                                  base).positions(k)
 
     def spectrum(self, name: str) -> np.ndarray:
         """The field's spectrum ``Φᵀ B f``, shape (k,); index 0 is φ0's coefficient."""

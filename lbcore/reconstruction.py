@@ -24,11 +24,12 @@ Targets
     ``coordinates``
         ``x, y, z`` of every vertex, each expanded (the paper's Fig. 3).
     ``residual``
-        The elevation relative to the best-fit sphere (:func:`lbcore.fit.fit_sphere`,
-        radius free, weighted by vertex area): ``w = facing · (z − z_s(x, y))``, a
-        height along ``z`` above the sphere's cap ``z_s``. Only ``w`` is expanded;
-        ``x, y`` stay the vertices' own (the surface is a height field over the
-        sphere's silhouette), and ``z = z_s(x, y) + facing · ŵ_k``.
+        The elevation along ``z`` relative to a fitted base shape, weighted by vertex
+        area: the best-fit sphere (:func:`lbcore.fit.fit_sphere`, radius free; base
+        ``sphere``) or rotationally symmetric conic (:func:`lbcore.fit.fit_conic`,
+        apical radius and asphericity free; base ``conic``), ``w = z − z_s(x, y)``.
+        Only ``w`` is expanded; ``x, y`` stay the vertices' own (the surface is a
+        height field over the base shape), and ``z = z_s(x, y) + ŵ_k``.
 
 Errors (:func:`reconstruction_errors`) are RMS over all vertices, the interior
 (parametric ``r ≤ 4.5`` mm) and the rim ring (``4.5 < r ≤ 5`` mm), in µm, of the
@@ -46,13 +47,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .eigen import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
-from .fit import SphereFit, fit_sphere
+from .fit import ConicFit, SphereFit, fit_conic, fit_sphere
 from .mesh import boundary_vertices
 from .operators import Operators, assemble
 from .spectral import project
 
 __all__ = [
     "BASES",
+    "BASE_SHAPES",
     "TARGETS",
     "ERROR_KINDS",
     "INTERIOR_RADIUS",
@@ -67,6 +69,7 @@ log = logging.getLogger(__name__)
 
 BASES = ("neumann", "dirichlet", "boundary")
 TARGETS = ("coordinates", "residual")
+BASE_SHAPES = ("sphere", "conic")
 ERROR_KINDS = ("position", "z")
 
 #: The interior of the error masks is ``r ≤ INTERIOR_RADIUS`` mm, the rim ring up to ``RIM_RADIUS``.
@@ -145,8 +148,10 @@ class Reconstruction:
         its rim values (``boundary``); mm.
     coefficients : ndarray, shape (K, c)
         The modes' coefficients of ``field − offset``, mm².
-    sphere : SphereFit or None
+    base : SphereFit or ConicFit or None
         The base shape of the ``residual`` target.
+    base_z : ndarray, shape (n,) or None
+        The base shape's ``z`` above each vertex's ``(x, y)``, mm (``residual``).
     """
 
     basis: str
@@ -155,7 +160,8 @@ class Reconstruction:
     eigenbasis: Eigenbasis
     offset: np.ndarray
     coefficients: np.ndarray
-    sphere: SphereFit | None = None
+    base: SphereFit | ConicFit | None = None
+    base_z: np.ndarray | None = None
 
     @property
     def k_max(self) -> int:
@@ -185,28 +191,20 @@ class Reconstruction:
         """Vertex positions from a rebuilt field (``offset + Φ_k ĉ_k``), shape (n, 3), mm.
 
         The field itself for ``coordinates``; for ``residual`` the vertices' own ``x, y``
-        with ``z`` the sphere's cap plus the elevation. (A viewer that updates the sum
+        with ``z`` the base shape's plus the elevation. (A viewer that updates the sum
         of modes incrementally as ``k`` moves calls this on its sum.)
         """
         f = np.asarray(field, dtype=float)
         if self.target == "coordinates":
             return f
-        s = self.sphere
-        assert s is not None
+        assert self.base_z is not None
         out = self.vertices.copy()
-        out[:, 2] = _cap(s, self.vertices) + s.facing * f.reshape(len(out), -1)[:, 0]
+        out[:, 2] = self.base_z + f.reshape(len(out), -1)[:, 0]
         return out
 
 
-def _cap(sphere: SphereFit, points: np.ndarray) -> np.ndarray:
-    """``z`` of the sphere's fitted cap above each point's ``(x, y)``, mm, shape (n,)."""
-    dx = points[:, 0] - sphere.centre[0]
-    dy = points[:, 1] - sphere.centre[1]
-    return sphere.centre[2] + sphere.facing * np.sqrt(sphere.radius**2 - dx * dx - dy * dy)
-
-
 def prepare(vertices: np.ndarray, faces: np.ndarray, basis: str = "neumann",
-            target: str = "coordinates", k: int = 300, *,
+            target: str = "coordinates", k: int = 300, *, base: str = "sphere",
             solver: str = DEFAULT_SOLVER, seed: int = 0,
             operators: Operators | None = None,
             eigenbasis: Eigenbasis | None = None) -> Reconstruction:
@@ -221,6 +219,8 @@ def prepare(vertices: np.ndarray, faces: np.ndarray, basis: str = "neumann",
     target : {"coordinates", "residual"}
     k : int
         Modes to compute (``1 ≤ k <`` the free vertices).
+    base : {"sphere", "conic"}
+        The base shape of the ``residual`` target.
     solver : str
         Eigensolver (:data:`lbcore.eigen.SOLVERS`).
     seed : int
@@ -237,13 +237,15 @@ def prepare(vertices: np.ndarray, faces: np.ndarray, basis: str = "neumann",
     Raises
     ------
     ValueError
-        For an unknown basis or target, ``k`` out of range, or (``residual``) a surface
-        that is not a height field over its best-fit sphere.
+        For an unknown basis, target or base, ``k`` out of range, or (``residual``) a
+        surface that is not a height field over its base shape.
     """
     if basis not in BASES:
         raise ValueError(f"basis must be one of {', '.join(BASES)}, got {basis!r}")
     if target not in TARGETS:
         raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {target!r}")
+    if base not in BASE_SHAPES:
+        raise ValueError(f"base must be one of {', '.join(BASE_SHAPES)}, got {base!r}")
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces)
     condition = _MODES[basis]
@@ -254,24 +256,30 @@ def prepare(vertices: np.ndarray, faces: np.ndarray, basis: str = "neumann",
     elif eigenbasis.k > k:
         eigenbasis = Eigenbasis(eigenbasis.values[:k], eigenbasis.vectors[:, :k],
                                 eigenbasis.solver, eigenbasis.max_residual)
-    sphere = None
+    fitted, base_z = None, None
     if target == "coordinates":
         values = v
     else:
-        sphere = fit_sphere(v, weights=operators.mass)
-        w = sphere.elevation(v)
-        if not np.all(np.isfinite(w)):
-            raise ValueError("the residual target needs a surface that is a height field "
-                             "(along z) over its best-fit sphere; this one reaches past it")
-        values = w[:, None]
-        log.debug("best-fit sphere: R = %.4f mm, RMS distance %.3g mm", sphere.radius,
-                  sphere.rms)
+        if base == "sphere":
+            fitted = fit_sphere(v, weights=operators.mass)
+            dx, dy = v[:, 0] - fitted.centre[0], v[:, 1] - fitted.centre[1]
+            with np.errstate(invalid="ignore"):
+                base_z = fitted.centre[2] + fitted.facing * np.sqrt(
+                    fitted.radius**2 - dx * dx - dy * dy)
+        else:
+            fitted = fit_conic(v, weights=operators.mass)
+            base_z = fitted.height(v)
+        if not np.all(np.isfinite(base_z)):
+            raise ValueError(f"the residual target needs a surface that is a height field "
+                             f"(along z) over its best-fit {base}; this one reaches past it")
+        values = (v[:, 2] - base_z)[:, None]
+        log.debug("best-fit %s: R = %.4f mm, RMS %.3g mm", base, fitted.radius, fitted.rms)
     if basis == "boundary":
         offset = harmonic_extension(operators.stiffness, boundary_vertices(f), values)
     else:
         offset = np.zeros_like(values)
     coefficients = project(eigenbasis.vectors, operators.mass, values - offset)
-    return Reconstruction(basis, target, v, eigenbasis, offset, coefficients, sphere)
+    return Reconstruction(basis, target, v, eigenbasis, offset, coefficients, fitted, base_z)
 
 
 def reconstruction_errors(rebuilt: np.ndarray, reference: np.ndarray, xy: np.ndarray,

@@ -9,6 +9,7 @@ from lbcore import Settings, analyze
 from lbcore.analysis import build_surface
 from lbcore.cli import main
 from lbcore.eigen import solve_eigenbasis
+from lbcore.fit import ConicFit, fit_conic
 from lbcore.mesh import boundary_vertices, disk_mesh
 from lbcore.operators import assemble
 from lbcore.reconstruction import (
@@ -100,10 +101,43 @@ def test_the_residual_of_an_exact_sphere_is_the_sphere_for_any_k(basis):
     r2 = (xy**2).sum(axis=1)
     sphere = np.column_stack([xy, radius - np.sqrt(radius**2 - r2)])  # a sag map
     rec = prepare(sphere, faces, basis, "residual", 20, solver="dense")
-    assert rec.sphere.radius == pytest.approx(radius, rel=1e-10)
-    assert rec.sphere.facing == -1.0
+    assert rec.base.radius == pytest.approx(radius, rel=1e-10)
+    assert rec.base.facing == -1.0
     for k in (1, 2, 7, 20):
         np.testing.assert_allclose(rec.positions(k), sphere, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("basis", BASES)
+def test_the_residual_of_an_exact_conic_over_a_conic_is_the_conic_for_any_k(basis):
+    xy, faces = disk_mesh(10)
+    true = ConicFit(np.array([0.3, -0.2, 10.0]), 7.8, -0.27, 1.0, 0.0, 0)
+    conic = np.column_stack([xy, np.zeros(len(xy))])
+    conic[:, 2] = true.height(conic)
+    rec = prepare(conic, faces, basis, "residual", 20, base="conic", solver="dense")
+    assert rec.base.radius == pytest.approx(7.8, rel=1e-9)
+    assert rec.base.asphericity == pytest.approx(-0.27, abs=1e-9)
+    for k in (1, 5, 20):
+        np.testing.assert_allclose(rec.positions(k), conic, rtol=0, atol=1e-10)
+    # over a sphere the same surface leaves a residual: the asphericity
+    over_sphere = prepare(conic, faces, basis, "residual", 20, solver="dense")
+    assert np.abs(over_sphere.positions(1) - conic).max() > 1e-3
+
+
+def test_fit_conic_recovers_either_orientation_and_rejects_bad_input():
+    xy, _ = disk_mesh(12)
+    true = ConicFit(np.array([-0.4, 0.1, 3.0]), 7.6, -0.4, 1.0, 0.0, 0)
+    p = np.column_stack([xy, np.zeros(len(xy))])
+    p[:, 2] = true.height(p)
+    for flip in (1.0, -1.0):
+        q = p * np.array([1.0, 1.0, flip])
+        fit = fit_conic(q, weights=np.full(len(q), 2.0))
+        assert fit.sign == flip and fit.rms < 1e-12
+        np.testing.assert_allclose(fit.apex, true.apex * np.array([1, 1, flip]), atol=1e-9)
+        assert fit.radius == pytest.approx(7.6, rel=1e-9)
+        assert fit.asphericity == pytest.approx(-0.4, abs=1e-9)
+    with pytest.raises(ValueError, match="at least 5 finite points"):
+        fit_conic(p[:4])
+    assert np.isnan(true.height(np.array([[20.0, 0.0, 0.0]]))[0])  # past its rim
 
 
 #: Test A, 80 dB, 1,257 vertices: (overall, interior, rim) µm at k = 5, 25, 50, against the
@@ -182,6 +216,8 @@ def test_prepare_rejects_unknown_choices(noisy):
         prepare(surf.vertices, surf.faces, "robin")
     with pytest.raises(ValueError, match="target must be one of"):
         prepare(surf.vertices, surf.faces, "neumann", "normals")
+    with pytest.raises(ValueError, match="base must be one of"):
+        prepare(surf.vertices, surf.faces, "neumann", "residual", base="torus")
 
 
 def test_analysis_offers_every_basis_and_target():
@@ -204,12 +240,23 @@ def test_cli_reconstruct_json(capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["n_vertices"] == 441 and report["basis"] == "boundary"
     assert report["target"] == "residual" and report["reference"] == "noise-free"
-    assert report["error"] == "position" and report["sphere_radius_mm"] > 7
+    assert report["error"] == "position" and report["base_radius_mm"] > 7
+    assert report["base"] == "sphere" and "base_asphericity" not in report
     assert [row["k"] for row in report["rows"]] == [5, 10, 25]
     for row in report["rows"]:
         assert set(row) == {"k", "rms_um", "interior_rms_um", "rim_rms_um"}
         assert 0 < row["rim_rms_um"] < row["interior_rms_um"]
     assert report["rows"][2]["rms_um"] < report["rows"][0]["rms_um"]
+
+
+def test_cli_reconstruct_conic(capsys):
+    assert main(["reconstruct", "--grid", "12", "--snr", "80", "--k", "10", "--target",
+                 "residual", "--base", "conic", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["base"] == "conic" and -0.5 < report["base_asphericity"] < 0
+    assert main(["reconstruct", "--grid", "12", "--k", "10", "--target", "residual",
+                 "--base", "conic"]) == 0
+    assert "target residual over the conic" in capsys.readouterr().out
 
 
 def test_cli_reconstruct_text_and_defaults(capsys):
@@ -226,6 +273,7 @@ def test_cli_reconstruct_text_and_defaults(capsys):
     (["--k", "5000"], "k must be an integer from 1 to 440"),
     (["--basis", "robin"], "invalid choice"),
     (["--target", "normals"], "invalid choice"),
+    (["--base", "torus"], "invalid choice"),
 ])
 def test_cli_reconstruct_bad_input(capsys, args, words):
     assert _status(["reconstruct", "--grid", "12", *args]) == 2

@@ -13,7 +13,14 @@ import sys
 
 from ..analysis import build_surface
 from ..eigen import DEFAULT_SOLVER, SOLVERS
-from ..reconstruction import BASES, ERROR_KINDS, TARGETS, prepare, reconstruction_errors
+from ..reconstruction import (
+    BASE_SHAPES,
+    BASES,
+    ERROR_KINDS,
+    TARGETS,
+    prepare,
+    reconstruction_errors,
+)
 from .options import UsageError, add_surface_options, int_list, surface_settings
 
 __all__ = ["register", "DEFAULT_KS"]
@@ -34,7 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "of the rim values + Dirichlet modes (default neumann)")
     r.add_argument("--target", default="coordinates", choices=TARGETS,
                    help="coordinates (x, y, z) or residual: the elevation over the "
-                        "best-fit sphere (default coordinates)")
+                        "best-fit base shape (default coordinates)")
+    r.add_argument("--base", default="sphere", choices=BASE_SHAPES,
+                   help="base shape of the residual target: sphere, or a rotationally "
+                        "symmetric conic (apical radius and asphericity; default sphere)")
     r.add_argument("--error", default="position", choices=ERROR_KINDS,
                    help="error of the 3-D position or of z alone (default position)")
     r.add_argument("--solver", default=DEFAULT_SOLVER, choices=SOLVERS,
@@ -53,7 +63,7 @@ def _reconstruct(args: argparse.Namespace) -> int:
     reference = surface if settings.snr_db is None else build_surface(
         settings.with_changes(snr_db=None))
     rec = prepare(surface.vertices, surface.faces, args.basis, args.target, max(ks),
-                  solver=args.solver, seed=settings.seed)
+                  base=args.base, solver=args.solver, seed=settings.seed)
     xy = surface.xy if surface.xy is not None else surface.vertices[:, :2]
     rows = [{"k": k, **reconstruction_errors(rec.positions(k), reference.vertices, xy,
                                              args.error)} for k in ks]
@@ -67,13 +77,17 @@ def _reconstruct(args: argparse.Namespace) -> int:
             "solver": rec.eigenbasis.solver,
             "rows": rows,
         }
-        if rec.sphere is not None:
-            report["sphere_radius_mm"] = rec.sphere.radius
+        if rec.base is not None:
+            report["base"] = args.base
+            report["base_radius_mm"] = rec.base.radius
+            if args.base == "conic":
+                report["base_asphericity"] = rec.base.asphericity
         json.dump(report, sys.stdout)
         sys.stdout.write("\n")
         return 0
     what = "3-D position" if args.error == "position" else "z"
-    lines = [f"{surface.n_vertices} vertices, basis {args.basis}, target {args.target}: "
+    target = args.target if args.target == "coordinates" else f"residual over the {args.base}"
+    lines = [f"{surface.n_vertices} vertices, basis {args.basis}, target {target}: "
              f"RMS error of the {what}, µm, against the "
              f"{'noise-free' if settings.snr_db is not None else 'input'} surface",
              f"{'k':>5} {'all':>10} {'r<=4.5':>10} {'rim':>10}"]
