@@ -1,10 +1,9 @@
 """The ``lbcore`` command line.
 
 One module per family of commands, each adding its sub-parsers in ``register``:
-:mod:`.analyze` (``analyze``, ``distance``), :mod:`.paper` (``figure``,
-``curvature-table``) and :mod:`.batch` (``batch``, ``distances``, ``cohort``);
-:mod:`.options` holds what they share. Bad input exits with
-status 2 and one line on stderr; never a traceback.
+the commands of each family are in the module named for it (the list is
+:data:`COMMAND_MODULES`); :mod:`.options` holds what they share. Bad input exits
+with status 2 and one line on stderr; never a traceback.
 """
 
 from __future__ import annotations
@@ -14,7 +13,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
-from . import analyze, batch, paper
+from . import analyze, batch, paper, reconstruct
 from .options import Parser, UsageError, parse_assignment
 
 __all__ = ["main", "build_parser", "parse_assignment"]
@@ -22,7 +21,7 @@ __all__ = ["main", "build_parser", "parse_assignment"]
 log = logging.getLogger(__name__)
 
 #: The command modules, in the order ``lbcore --help`` lists them.
-COMMAND_MODULES = (analyze, paper, batch)
+COMMAND_MODULES = (analyze, reconstruct, paper, batch)
 
 
 def build_parser() -> argparse.ArgumentParser:

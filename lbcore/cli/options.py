@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 from pathlib import Path
 
 from ..analysis import Settings
@@ -27,11 +28,15 @@ __all__ = [
     "UsageError",
     "number",
     "triple",
+    "number_list",
+    "int_list",
+    "NEGATIVE_VALUES",
     "parse_assignment",
     "curvature_option",
     "add_surface_options",
     "add_analysis_options",
     "settings_from_args",
+    "surface_settings",
     "check_writable",
 ]
 
@@ -40,11 +45,26 @@ class UsageError(Exception):
     """A user mistake: reported as one line, exit status 2."""
 
 
+#: A token that starts like a negative number (``-10``, ``-.5``, ``-1e-3``, ``-10,30,60``,
+#: ``-5,clean``): a value, since no option of ours starts with a digit.
+NEGATIVE_VALUES = re.compile(r"-\.?\d.*", re.DOTALL)
+
+
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit status 2."""
+    """An argument parser whose errors are one line and exit status 2.
+
+    A token that starts like a negative number, comma lists included
+    (``--rotate -10,30,60``, ``--translate -1,2,0.5``, ``--snr -5``), is a value, never
+    an option (argparse itself only takes a plain ``-10`` or ``-0.5`` as one).
+    """
 
     def error(self, message: str) -> None:  # noqa: D102 - argparse's hook
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def _parse_optional(self, arg_string: str):  # noqa: ANN202 - argparse's hook
+        if NEGATIVE_VALUES.fullmatch(arg_string):
+            return None  # a positional-like value, argparse's own answer for "-10"
+        return super()._parse_optional(arg_string)
 
 
 def number(text: str) -> float:
@@ -56,6 +76,24 @@ def number(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
     return value
+
+
+def number_list(text: str) -> tuple[float, ...]:
+    """One or more comma-separated finite floats (argparse type), e.g. ``-1,2,0.5``."""
+    parts = [p.strip() for p in text.split(",")]
+    if not text.strip() or any(not p for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r} must be comma-separated numbers")
+    return tuple(number(p) for p in parts)
+
+
+def int_list(text: str) -> tuple[int, ...]:
+    """One or more comma-separated integers (argparse type), e.g. ``5,10,25``."""
+    out = []
+    for value in number_list(text):
+        if not value.is_integer():
+            raise argparse.ArgumentTypeError(f"{text!r} must be comma-separated integers")
+        out.append(int(value))
+    return tuple(out)
 
 
 def triple(text: str) -> tuple[float, float, float]:
@@ -119,8 +157,8 @@ def add_analysis_options(p: argparse.ArgumentParser, k: int = 100) -> None:
                    help=f"eigensolver (default {DEFAULT_SOLVER})")
 
 
-def settings_from_args(args: argparse.Namespace) -> Settings:
-    """The :class:`Settings` the surface and analysis options describe."""
+def surface_settings(args: argparse.Namespace) -> Settings:
+    """The :class:`Settings` the surface options describe (the analysis ones at defaults)."""
     params = PRESETS[args.preset]
     if args.sets:
         params = params.with_values(**dict(args.sets))
@@ -130,10 +168,15 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
         grid = args.grid
     else:
         grid = 80
-    return Settings(
-        params=params, grid=grid, snr_db=args.snr, snr_mode=args.snr_mode, seed=args.seed,
-        rotate=args.rotate, translate=args.translate, scale=args.scale, k=args.k,
-        curvature=args.curvature, curvature_options=tuple(args.curv_opts),
+    return Settings(params=params, grid=grid, snr_db=args.snr, snr_mode=args.snr_mode,
+                    seed=args.seed, rotate=args.rotate, translate=args.translate,
+                    scale=args.scale)
+
+
+def settings_from_args(args: argparse.Namespace) -> Settings:
+    """The :class:`Settings` the surface and analysis options describe."""
+    return surface_settings(args).with_changes(
+        k=args.k, curvature=args.curvature, curvature_options=tuple(args.curv_opts),
         boundary=args.boundary, solver=args.solver,
     )
 
