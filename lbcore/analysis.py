@@ -12,6 +12,7 @@ only what changed) and the CLI calls ``analyze``.
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from dataclasses import dataclass, field, replace
@@ -22,13 +23,16 @@ import numpy as np
 
 from .curvature import DEFAULT_METHOD, CurvatureEstimate, estimate_curvature, relative_rms
 from .eigen import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
+from .io import read_surface
+from .io.writers import atomic_path, check_out_path, write_mesh
 from .model import PRESETS, CorneaParams
 from .operators import Operators, assemble
 from .spectral import DNA_BANDWIDTH, dna_distance, project, reconstruct, shape_dna
-from .surface import Surface, euler_rotation, model_surface, moved, scaled
+from .surface import Surface, awgn_sigma, euler_rotation, model_surface, moved, scaled
 
 __all__ = [
     "Settings",
+    "InputSpec",
     "Analysis",
     "FIELDS",
     "build_surface",
@@ -50,6 +54,40 @@ FIELDS: dict[str, str] = {
 
 #: Curvature errors are measured over vertices with r below this, mm (the paper's rim is noisy).
 ERROR_RADIUS = 4.5
+
+
+@dataclass(frozen=True)
+class InputSpec:
+    """A surface file to analyse instead of the model.
+
+    Attributes
+    ----------
+    path : str
+        The file (for a Pentacam set, any of its files).
+    format : str
+        ``auto`` or a reader's name (:data:`lbcore.io.FORMATS`).
+    units : {"mm", "um"}
+        Unit of the elevation (grids, points) or of every coordinate (meshes).
+    aperture : float or None
+        Radius analysed, mm; default the largest centred disc where the data are complete.
+    centre : tuple of float or None
+        Centre of the aperture, mm; default the apex.
+    missing : tuple of float
+        Markers of missing points besides empty cells and NaN; empty for the reader's default.
+    """
+
+    path: str
+    format: str = "auto"
+    units: str = "mm"
+    aperture: float | None = None
+    centre: tuple[float, float] | None = None
+    missing: tuple[float, ...] = ()
+
+    def read(self, grid: int) -> Surface:
+        """The surface, resampled on a lattice of ``grid`` steps across the radius."""
+        return read_surface(self.path, self.format, units=self.units,
+                            missing=self.missing or None, aperture=self.aperture,
+                            centre=self.centre, grid=grid)
 
 
 @dataclass(frozen=True)
@@ -82,6 +120,9 @@ class Settings:
     boundary : {"neumann", "dirichlet"}
     solver : str
         Eigensolver name.
+    input : InputSpec or None
+        A surface file to read instead of the model (``params`` are then unused); noise,
+        motion and scaling apply to it as to the model.
     """
 
     params: CorneaParams = field(default_factory=lambda: PRESETS["A"])
@@ -97,6 +138,7 @@ class Settings:
     curvature_options: tuple[tuple[str, float], ...] = ()
     boundary: str = "neumann"
     solver: str = DEFAULT_SOLVER
+    input: InputSpec | None = None
 
     def with_changes(self, **changes: object) -> Settings:
         """A copy with some fields replaced."""
@@ -104,9 +146,21 @@ class Settings:
 
 
 def build_surface(settings: Settings) -> Surface:
-    """The model surface with noise, then the rigid motion, then the scaling."""
-    surf = model_surface(settings.params, settings.grid, settings.snr_db, settings.seed,
-                         settings.snr_mode)
+    """The surface (the model, or the file of ``settings.input``) with its noise and motion.
+
+    Noise first (on the elevation), then the rigid motion, then the scaling.
+    """
+    if settings.input is None:
+        surf = model_surface(settings.params, settings.grid, settings.snr_db, settings.seed,
+                             settings.snr_mode)
+    else:
+        surf = settings.input.read(settings.grid)
+        if settings.snr_db is not None:
+            z = surf.vertices[:, 2]
+            sigma = awgn_sigma(z, settings.snr_db, settings.snr_mode)
+            noisy = surf.vertices.copy()
+            noisy[:, 2] = z + np.random.default_rng(settings.seed).normal(0.0, sigma, z.shape)
+            surf = replace(surf, vertices=noisy)
     if any(settings.rotate) or any(settings.translate):
         surf = moved(surf, euler_rotation(*settings.rotate), np.asarray(settings.translate))
     if settings.scale != 1.0:
@@ -230,8 +284,58 @@ class Analysis:
             "mean_rel_rms": relative_rms(self.curvature.mean, f["mean_curvature_exact"], mask),
         }
 
+    def point_data(self, k: int | None = None) -> dict[str, np.ndarray]:
+        """Every per-vertex field, for the mesh writers.
+
+        Parameters
+        ----------
+        k : int, optional
+            Modes of the reconstruction (default all).
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``gaussian_curvature`` (mm⁻²), ``mean_curvature``, ``k1``, ``k2`` (mm⁻¹), the
+            surface's fields (``thickness``, ``elevation``, exact values …, mm),
+            ``mass`` (mm²), ``reconstruction`` (n, 3) with ``k`` modes and
+            ``reconstruction_error`` (its distance to the vertex, mm).
+        """
+        kk = self.eigenbasis.k if k is None else int(k)
+        recon = self.reconstruction(kk)
+        out = {
+            "gaussian_curvature": self.curvature.gaussian,
+            "mean_curvature": self.curvature.mean,
+            "k1": self.curvature.k1,
+            "k2": self.curvature.k2,
+            **self.surface.fields,
+            "mass": self.mass,
+            "reconstruction": recon,
+            "reconstruction_error": np.linalg.norm(recon - self.surface.vertices, axis=1),
+        }
+        return out
+
+    def save(self, path: str | Path, k: int | None = None) -> Path:
+        """Write the result, the format by the file's extension, atomically.
+
+        ``.npz`` is :meth:`to_npz`; ``.vtp``, ``.vtk``, ``.ply`` and ``.csv`` hold
+        :meth:`point_data`.
+
+        Raises
+        ------
+        ValueError
+            For a directory, an unknown extension or an unwritable folder.
+        """
+        p = check_out_path(path)
+        if p.suffix.lower() == ".npz":
+            self.to_npz(p)
+            return p
+        return write_mesh(p, self.surface.vertices, self.surface.faces, self.point_data(k))
+
     def to_npz(self, path: str | Path) -> None:
-        """Write the arrays of the CLI's ``--out`` contract to an ``.npz`` file."""
+        """Write the arrays of the CLI's ``--out`` contract to an ``.npz`` file (atomically).
+
+        A surface read from a file adds ``meta_json``, its metadata as a JSON string.
+        """
         arrays = {
             "vertices": self.surface.vertices,
             "faces": self.surface.faces,
@@ -243,7 +347,13 @@ class Analysis:
         }
         for key, values in self.surface.fields.items():
             arrays[key] = values
-        np.savez(path, **arrays)
+        if self.surface.meta:
+            arrays["meta_json"] = np.array(json.dumps(self.surface.meta))
+        target = Path(path)
+        if target.suffix.lower() != ".npz":
+            target = target.with_name(target.name + ".npz")  # as numpy.savez names it
+        with atomic_path(target) as tmp, tmp.open("wb") as fh:
+            np.savez(fh, **arrays)
 
 
 def analyze(settings: Settings | None = None, **changes: object) -> Analysis:
@@ -297,7 +407,7 @@ def load_npz(path: str | Path) -> Analysis:
         If the file is unreadable or lacks the arrays of the contract.
     """
     required = ("vertices", "faces", "mass", "eigenvalues", "eigenvectors",
-                "gaussian_curvature", "mean_curvature", "thickness")
+                "gaussian_curvature", "mean_curvature")
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {key: data[key] for key in data.files}
@@ -312,8 +422,14 @@ def load_npz(path: str | Path) -> Analysis:
     vecs = arrays["eigenvectors"]
     if vecs.ndim != 2 or vecs.shape[0] != n or arrays["eigenvalues"].shape != (vecs.shape[1],):
         raise ValueError(f"{path}: eigenvectors and eigenvalues do not match the mesh")
-    extra = {k: v for k, v in arrays.items() if k not in required[:7]}
-    surf = Surface(arrays["vertices"], arrays["faces"], extra)
+    meta = None
+    if "meta_json" in arrays:
+        try:
+            meta = json.loads(str(arrays.pop("meta_json")))
+        except ValueError:
+            raise ValueError(f"{path}: its meta_json is not JSON") from None
+    extra = {k: v for k, v in arrays.items() if k not in required}
+    surf = Surface(arrays["vertices"], arrays["faces"], extra, meta=meta)
     k_, h_ = arrays["gaussian_curvature"], arrays["mean_curvature"]
     disc = np.sqrt(np.maximum(h_**2 - k_, 0))
     curv = CurvatureEstimate(k_, h_, h_ + disc, h_ - disc, "loaded")

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-__all__ = ["SphereFit", "fit_sphere"]
+__all__ = ["SphereFit", "fit_sphere", "BiconicFit", "fit_biconic"]
 
 
 @dataclass(frozen=True)
@@ -120,3 +120,167 @@ def fit_sphere(points: np.ndarray, radius: float | None = None,
     rms = float(np.sqrt(np.sum(w * d * d) / w.sum()))
     facing = 1.0 if np.average(q[:, 2], weights=w) >= centre[2] else -1.0
     return SphereFit(centre + origin, r, rms, len(p), facing)
+
+
+@dataclass(frozen=True)
+class BiconicFit:
+    """Eq. (8) without the bump fitted to points, in a frame of its own.
+
+    The points ``p`` are taken to the surface's frame by ``q = Rᵀ (p − apex)`` with the tilt
+    ``R = Ry(tilt_y) Rx(tilt_x)``; there, the biconic of Eq. (8) with its x meridian turned by
+    ``axis_deg`` about z (and, if fitted, the Gaussian bump of Eq. (8) in ``q``'s x, y) gives
+    ``q_z``.
+
+    Attributes
+    ----------
+    rx, ry : float
+        Apical radii along the meridian at ``axis_deg`` and the one perpendicular to it, mm.
+    qx, qy : float
+        Asphericities along those meridians.
+    axis_deg : float
+        Angle of the ``rx`` meridian from +x, counter-clockwise, in (−45°, 45°]: the model's
+        x and y stay its x and y (swap rx/ry, qx/qy and add 90° for the other meridian).
+    apex : ndarray, shape (3,)
+        The biconic's apex in the points' frame, mm (its z is the model's piston).
+    tilt_x_deg, tilt_y_deg : float
+        Rotations about x, then y, that take the surface's axis to the points' frame.
+    rms : float
+        RMS of the residuals along the surface's axis, mm.
+    n_points : int
+    bump : dict or None
+        ``h0``, ``sigma_x``, ``sigma_y``, ``x0``, ``y0`` (mm) when fitted.
+    """
+
+    rx: float
+    ry: float
+    qx: float
+    qy: float
+    axis_deg: float
+    apex: np.ndarray
+    tilt_x_deg: float
+    tilt_y_deg: float
+    rms: float
+    n_points: int
+    bump: dict[str, float] | None = None
+
+    def as_dict(self) -> dict[str, object]:
+        """A JSON-safe summary (radii and apex in mm, RMS also in µm)."""
+        out: dict[str, object] = {
+            "rx": self.rx, "ry": self.ry, "qx": self.qx, "qy": self.qy,
+            "axis_deg": self.axis_deg, "rms_um": self.rms * 1e3, "n_points": self.n_points,
+            "apex_mm": [float(v) for v in self.apex], "tilt_x_deg": self.tilt_x_deg,
+            "tilt_y_deg": self.tilt_y_deg,
+        }
+        if self.bump is not None:
+            out["bump"] = dict(self.bump)
+        return out
+
+
+def _biconic_sag(u: np.ndarray, v: np.ndarray, rx: float, ry: float, qx: float,
+                 qy: float) -> np.ndarray:
+    """Eq. (8)'s biconic term: ``(u²/rx + v²/ry) / (1 + √(1 − (1+qx)u²/rx² − (1+qy)v²/ry²))``."""
+    d = 1.0 - (1.0 + qx) * u * u / rx**2 - (1.0 + qy) * v * v / ry**2
+    return (u * u / rx + v * v / ry) / (1.0 + np.sqrt(np.maximum(d, 0.0)))
+
+
+def _local(p: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Points in the surface's frame for the parameters' apex and tilt, shape (n, 3)."""
+    ax, ay = x[8], x[9]
+    cx, sx, cy, sy = np.cos(ax), np.sin(ax), np.cos(ay), np.sin(ay)
+    rot_x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    rot_y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    return (p - x[5:8]) @ (rot_y @ rot_x)
+
+
+def _residual(x: np.ndarray, p: np.ndarray, with_bump: bool) -> np.ndarray:
+    q = _local(p, x)
+    c, s = np.cos(x[4]), np.sin(x[4])
+    u = c * q[:, 0] + s * q[:, 1]
+    v = -s * q[:, 0] + c * q[:, 1]
+    model = _biconic_sag(u, v, x[0], x[1], x[2], x[3])
+    if with_bump:
+        h0, sgx, sgy, bx, by = x[10:15]
+        model = model + h0 * np.exp(-((q[:, 0] - bx) ** 2) / (2 * sgx**2)
+                                    - (q[:, 1] - by) ** 2 / (2 * sgy**2))
+    return q[:, 2] - model
+
+
+def _quadric_start(p: np.ndarray) -> np.ndarray:
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    a = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
+    c, *_ = np.linalg.lstsq(a, z, rcond=None)
+    hess = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
+    if np.linalg.det(hess) <= 0 or hess[0, 0] <= 0:
+        raise ValueError("the points do not form a convex cap facing +z (no biconic to fit); "
+                         "is the elevation a sag map, growing away from the apex?")
+    apex_xy = np.linalg.solve(hess, -c[1:3])
+    z0 = float(c @ np.array([1, apex_xy[0], apex_xy[1], apex_xy[0] ** 2,
+                             apex_xy[0] * apex_xy[1], apex_xy[1] ** 2]))
+    k, vec = np.linalg.eigh(hess)
+    first = int(np.argmax(np.abs(vec[0])))  # the principal direction nearest +x
+    theta = float(np.arctan2(vec[1, first], vec[0, first]))
+    theta = (theta + np.pi / 2) % np.pi - np.pi / 2
+    kx, ky = k[first], k[1 - first]
+    return np.array([1 / kx, 1 / ky, 0.0, 0.0, theta, apex_xy[0], apex_xy[1], z0, 0.0, 0.0])
+
+
+def fit_biconic(points: np.ndarray, bump: bool = False) -> BiconicFit:
+    """Least-squares fit of Eq. (8) without the bump (optionally with it) to points.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3)
+        Samples of a sag map (z growing away from the apex, as the model), mm; at least 10
+        (20 with the bump).
+    bump : bool
+        Fit the Gaussian bump too (its start: the largest residual of the fit without it).
+
+    Returns
+    -------
+    BiconicFit
+
+    Raises
+    ------
+    ValueError
+        With too few or non-finite points, or points that are not a convex cap.
+
+    Notes
+    -----
+    Ten parameters (rx, ry, qx, qy, the axis angle, the apex's x, y, z and two tilts; five
+    more with the bump) minimise the squared residuals along the surface's axis by
+    Levenberg–Marquardt, started from the quadric that best fits the points. On a nearly
+    spherical surface tilt and apex shift are almost the same motion; the radii and
+    asphericities stay well determined.
+    """
+    p = np.asarray(points, dtype=float)
+    need = 20 if bump else 10
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) < need or not np.isfinite(p).all():
+        raise ValueError(f"a biconic fit needs at least {need} finite points (n, 3)")
+    x0 = _quadric_start(p)
+    fit = least_squares(_residual, x0, args=(p, False), method="lm", xtol=1e-15, ftol=1e-15,
+                        gtol=1e-15, max_nfev=4000)
+    x = fit.x
+    bump_values = None
+    if bump:
+        res = _residual(x, p, False)
+        q = _local(p, x)
+        i = int(np.argmax(np.abs(res - np.median(res))))
+        start = np.r_[x, res[i] - np.median(res), 0.5, 0.5, q[i, 0], q[i, 1]]
+        fitb = least_squares(_residual, start, args=(p, True), method="lm", xtol=1e-15,
+                             ftol=1e-15, gtol=1e-15, max_nfev=8000)
+        x = fitb.x
+        bump_values = {"h0": float(x[10]), "sigma_x": float(abs(x[11])),
+                       "sigma_y": float(abs(x[12])), "x0": float(x[13]), "y0": float(x[14])}
+    rx, ry, qx, qy, theta = (float(v) for v in x[:5])
+    # the other meridian's description when the angle left (−45°, 45°]
+    turns = int(np.round(theta / (np.pi / 2)))
+    theta -= turns * np.pi / 2
+    if turns % 2:
+        rx, ry, qx, qy = ry, rx, qy, qx
+    if theta <= -np.pi / 4:
+        theta += np.pi / 2
+        rx, ry, qx, qy = ry, rx, qy, qx
+    r = _residual(x, p, bump)
+    return BiconicFit(rx, ry, qx, qy, float(np.degrees(theta)), x[5:8].copy(),
+                      float(np.degrees(x[8])), float(np.degrees(x[9])),
+                      float(np.sqrt(np.mean(r * r))), len(p), bump_values)

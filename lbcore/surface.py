@@ -38,13 +38,18 @@ class Surface:
     faces : ndarray, shape (n_faces, 3), int64
         Counter-clockwise triangles (normals towards +z before any motion).
     fields : dict of str to ndarray, shape (n_vertices,)
-        ``thickness`` (mm) always; for model surfaces also
+        ``thickness`` (mm) for model surfaces and where a file gives it, ``elevation`` (mm)
+        for surfaces read from a file; for model surfaces also
         ``gaussian_curvature_exact`` (mm⁻²), ``mean_curvature_exact`` (mm⁻¹) and
         ``elevation_exact`` (mm, noise free).
     params : CorneaParams or None
         The model parameters, for model surfaces.
     xy : ndarray, shape (n_vertices, 2)
-        Parametric (undisplaced) positions, mm; used for the r < 4.5 mm masks.
+        Parametric (undisplaced) positions, mm; used for the r < 4.5 mm masks. For a surface
+        read from a file, the lattice offsets from the centre of its aperture.
+    meta : dict or None
+        JSON-safe facts about a surface read from a file (source format, eye, exam date,
+        the device's own numbers, ``aperture_mm``, ``centre_mm``); never patient identity.
     """
 
     vertices: np.ndarray
@@ -52,6 +57,7 @@ class Surface:
     fields: dict[str, np.ndarray] = field(default_factory=dict)
     params: CorneaParams | None = None
     xy: np.ndarray | None = None
+    meta: dict | None = None
 
     @property
     def n_vertices(self) -> int:
@@ -192,6 +198,8 @@ def scaled(surface: Surface, factor: float) -> Surface:
         raise ValueError(f"scale factor must be a finite number > 0, got {factor!r}")
     power = {
         "thickness": 1,
+        "elevation": 1,
+        "posterior_elevation": 1,
         "elevation_exact": 1,
         "mean_curvature_exact": -1,
         "gaussian_curvature_exact": -2,

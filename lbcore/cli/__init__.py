@@ -13,7 +13,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
-from . import analyze, paper
+from . import analyze, fit, paper
 from .options import Parser, UsageError, parse_assignment
 
 __all__ = ["main", "build_parser", "parse_assignment"]
@@ -21,7 +21,7 @@ __all__ = ["main", "build_parser", "parse_assignment"]
 log = logging.getLogger(__name__)
 
 #: The command modules, in the order ``lbcore --help`` lists them.
-COMMAND_MODULES = (analyze, paper)
+COMMAND_MODULES = (analyze, fit, paper)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,6 +11,7 @@ import json
 import sys
 
 from ..analysis import FIELDS, analyze, load_npz
+from ..io.writers import check_out_path
 from ..spectral import dna_distance
 from .options import (
     UsageError,
@@ -25,14 +26,16 @@ __all__ = ["register"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``analyze`` and ``distance`` to the command line."""
-    a = sub.add_parser("analyze", help="analyse one model surface")
+    a = sub.add_parser("analyze", help="analyse the model or a surface file (--input)")
     add_surface_options(a)
     add_analysis_options(a)
-    a.add_argument("--out", help="write the result arrays to this .npz")
+    a.add_argument("--out", help="write the result: .npz (every array), or .vtp, .vtk, .ply, "
+                   ".csv (every per-vertex field, for ParaView or MeshLab)")
     a.add_argument("--json", action="store_true", help="print one JSON object to stdout")
     a.set_defaults(run=_analyze)
 
-    d = sub.add_parser("distance", help="shape-DNA distance between two analyze --out files")
+    d = sub.add_parser("distance", help="shape-DNA distance between two analyze --out .npz "
+                       "files (model or measured)")
     d.add_argument("a", help="first .npz")
     d.add_argument("b", help="second .npz")
     d.add_argument("--field", default="gaussian", choices=sorted(FIELDS))
@@ -43,11 +46,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _analyze(args: argparse.Namespace) -> int:
     if args.out:
         check_writable(args.out)
+        check_out_path(args.out)
     settings = settings_from_args(args)
     result = analyze(settings)
     if args.out:
         try:
-            result.to_npz(args.out)
+            result.save(args.out)
         except OSError as exc:
             raise UsageError(f"cannot write {args.out}: {exc.strerror or exc}") from None
     err = result.curvature_error()
@@ -62,11 +66,16 @@ def _analyze(args: argparse.Namespace) -> int:
             "curvature_method": result.curvature.method,
             "max_residual": result.eigenbasis.max_residual,
         }
+        if result.surface.meta:
+            report["input"] = result.surface.meta
         json.dump(report, sys.stdout)
         sys.stdout.write("\n")
     elif not args.out:
         lam = result.eigenbasis.values
-        lines = [
+        meta = result.surface.meta or {}
+        lines = [f"{meta.get('source')} ({meta.get('format')}): aperture "
+                 f"{meta.get('aperture_mm', float('nan')):.3g} mm"] if meta else []
+        lines += [
             f"{result.surface.n_vertices} vertices, {result.surface.n_faces} faces, "
             f"k = {result.eigenbasis.k} eigenpairs (λ1 = {lam[min(1, len(lam) - 1)]:.6g}, "
             f"λ{len(lam) - 1} = {lam[-1]:.6g} mm⁻²)",

@@ -15,9 +15,11 @@ import math
 import os
 from pathlib import Path
 
-from ..analysis import Settings
+from ..analysis import InputSpec, Settings
 from ..curvature import ESTIMATORS
 from ..eigen import DEFAULT_SOLVER, SOLVERS
+from ..io import FORMATS, READERS
+from ..io.grid import UNIT_SCALE
 from ..mesh import DENSITIES, grid_for_density
 from ..model import PARAM_NAMES, PRESETS
 from ..operators import BOUNDARY_CONDITIONS
@@ -27,6 +29,9 @@ __all__ = [
     "UsageError",
     "number",
     "triple",
+    "pair",
+    "add_input_options",
+    "input_from_args",
     "parse_assignment",
     "curvature_option",
     "add_surface_options",
@@ -66,6 +71,14 @@ def triple(text: str) -> tuple[float, float, float]:
     return tuple(number(p) for p in parts)  # type: ignore[return-value]
 
 
+def pair(text: str) -> tuple[float, float]:
+    """Two comma-separated finite floats (argparse type)."""
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"{text!r} must be two comma-separated numbers X,Y")
+    return tuple(number(p) for p in parts)  # type: ignore[return-value]
+
+
 def parse_assignment(text: str) -> tuple[str, float]:
     """``NAME=VALUE`` for a model parameter (argparse type; raises ``ArgumentTypeError``)."""
     if "=" not in text:
@@ -88,9 +101,52 @@ def curvature_option(text: str) -> tuple[str, float]:
     return name.strip(), int(num) if num.is_integer() else num
 
 
+def add_input_options(p: argparse.ArgumentParser, positional: bool = False) -> None:
+    """The options that read a surface file: format, units, aperture, centre, missing.
+
+    With ``positional`` the file is the command's argument, else ``--input FILE``.
+    """
+    formats = "; ".join(f"{name}: {r.description}" for name, r in READERS.items())
+    if positional:
+        p.add_argument("input", metavar="FILE", help="a surface file")
+    else:
+        p.add_argument("--input", metavar="FILE",
+                       help="analyse this surface file instead of the model")
+    p.add_argument("--format", default="auto", choices=FORMATS,
+                   help=f"the file's format (default auto, by its name). {formats}")
+    p.add_argument("--units", default="mm", choices=sorted(UNIT_SCALE),
+                   help="unit of the elevation (grids, points) or of every coordinate "
+                        "(meshes); positions of grids and points are mm (default mm)")
+    p.add_argument("--aperture", type=number, metavar="R",
+                   help="radius analysed, mm (default: the largest disc about the centre "
+                        "where the data are complete)")
+    p.add_argument("--centre", type=pair, metavar="X,Y",
+                   help="centre of the aperture, mm (default: the apex)")
+    p.add_argument("--missing", type=number, action="append", default=[], metavar="V",
+                   help="a value that marks a missing point (repeatable; default -1000; "
+                        "empty cells and NaN always do)")
+
+
+def input_from_args(args: argparse.Namespace) -> InputSpec | None:
+    """The :class:`InputSpec` of the input options, or None without a file."""
+    path = getattr(args, "input", None)
+    if path is None:
+        for flag in ("aperture", "centre"):
+            if getattr(args, flag, None) is not None:
+                raise UsageError(f"--{flag} applies to a surface file: give --input FILE")
+        if getattr(args, "missing", None) or getattr(args, "format", "auto") != "auto":
+            raise UsageError("--format and --missing apply to a surface file: "
+                             "give --input FILE")
+        return None
+    return InputSpec(path=path, format=args.format, units=args.units, aperture=args.aperture,
+                     centre=args.centre, missing=tuple(args.missing))
+
+
 def add_surface_options(p: argparse.ArgumentParser) -> None:
-    """The options that make the surface: model parameters, mesh, noise, motion."""
-    p.add_argument("--preset", default="A", choices=sorted(PRESETS), help="parameter preset")
+    """The options that make the surface: a file, or model parameters; mesh, noise, motion."""
+    add_input_options(p)
+    p.add_argument("--preset", default="A", choices=sorted(PRESETS),
+                   help="parameter preset of the model")
     p.add_argument("--set", dest="sets", action="append", type=parse_assignment, default=[],
                    metavar="NAME=VALUE", help=f"change a parameter ({', '.join(PARAM_NAMES)})")
     dens = p.add_mutually_exclusive_group()
@@ -121,6 +177,9 @@ def add_analysis_options(p: argparse.ArgumentParser, k: int = 100) -> None:
 
 def settings_from_args(args: argparse.Namespace) -> Settings:
     """The :class:`Settings` the surface and analysis options describe."""
+    source = input_from_args(args)
+    if source is not None and args.sets:
+        raise UsageError("--set changes the model; it does not apply to --input")
     params = PRESETS[args.preset]
     if args.sets:
         params = params.with_values(**dict(args.sets))
@@ -134,7 +193,7 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
         params=params, grid=grid, snr_db=args.snr, snr_mode=args.snr_mode, seed=args.seed,
         rotate=args.rotate, translate=args.translate, scale=args.scale, k=args.k,
         curvature=args.curvature, curvature_options=tuple(args.curv_opts),
-        boundary=args.boundary, solver=args.solver,
+        boundary=args.boundary, solver=args.solver, input=source,
     )
 
 

@@ -1,0 +1,325 @@
+"""Oculus Pentacam CSV exports: ``*_ELE.CSV``, ``*_PAC.CSV`` and ``*_CUR.CSV`` of one exam.
+
+The layout (``;``-separated, decimal comma, Latin-1, trailing empty cells):
+
+- a map is a block of ``N + 1`` lines (``N = 141``): the first holds the map's label in its
+  first cell (``FRONT``, ``BACK``, ``BACK related to FRONT``, the same with `` [mm]``, or
+  empty), then the ``N`` x positions (−7 … 7 mm, step 0.1); each further line a y position
+  (+7 down to −7) and ``N`` values. An empty cell is a missing point; the newer variant, whose
+  blocks follow a header of a few lines, writes −1 instead.
+- ``_ELE``: elevation. Plain labels in µm (integers), `` [mm]`` labels the same maps in mm at
+  full precision (preferred). ``FRONT`` is the anterior sag from the apex plane (0 at the
+  apex, growing outwards); ``BACK related to FRONT`` the posterior surface in that frame.
+- ``_PAC``: one block with an empty label, the pachymetry (thickness) in µm.
+- ``_CUR``: ``FRONT``/``BACK`` sagittal radius (mm), ``TANGENTIAL FRONT``/``BACK`` (mm),
+  ``TOTAL CORNEAL REFRACTIVE POWER`` (D).
+- after the maps, sections in brackets: ``[SYSTEM]``, ``[PATIENT]``, ``[EXAMINATION]``,
+  ``[GENERAL DATA]``, ``[PUPIL]``, ``[CORNEA EDGE]``, each of ``key;value`` lines.
+
+Any file of a set opens the set: the siblings of the same exam beside it are read too. The
+surface's fields: ``elevation`` (FRONT, mm), ``posterior_elevation`` (BACK related to FRONT,
+mm), ``thickness`` (PAC, else BACK related to FRONT − FRONT, mm), and from ``_CUR`` the
+device's curvatures as ``device_sagittal_curvature_front`` … (1/radius, mm⁻¹: smooth where
+the radii are huge) and ``device_refractive_power`` (D). The frame is the export's: origin at
+the apex, +x as the device writes it (temporal for a right eye), y up.
+
+Kept as metadata: eye, exam date and time, and the numbers of ``[SYSTEM]``,
+``[GENERAL DATA]``, ``[PUPIL]`` and ``[CORNEA EDGE]``. Nothing of ``[PATIENT]`` (names,
+birth date, IDs) nor of the newer variant's header is kept; its values are only used to
+blank them out of the file names that the metadata shows.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..resample import ELEVATION, GridData
+from ._text import ReadError, read_text
+
+__all__ = ["read_pentacam", "exam_files", "is_pentacam", "KINDS"]
+
+log = logging.getLogger(__name__)
+
+#: The files of one exam, by the suffix of their names.
+KINDS = ("ELE", "PAC", "CUR")
+
+#: The largest matrix a reader accepts (points across).
+MAX_MATRIX = 2001
+
+_SUFFIX = re.compile(r"^(?P<stem>.*)_(?P<kind>ELE|PAC|CUR)\.csv$", re.IGNORECASE)
+_KEEP_SECTIONS = {"SYSTEM": "system", "GENERAL DATA": "general", "PUPIL": "pupil",
+                  "CORNEA EDGE": "cornea_edge"}
+_IDENTITY = re.compile(r"name|birth|\bid\b|patient|number|gender|sex", re.IGNORECASE)
+_CUR_FIELDS = {
+    "FRONT": "device_sagittal_curvature_front",
+    "BACK": "device_sagittal_curvature_back",
+    "TANGENTIAL FRONT": "device_tangential_curvature_front",
+    "TANGENTIAL BACK": "device_tangential_curvature_back",
+    "TOTAL CORNEAL REFRACTIVE POWER": "device_refractive_power",
+}
+
+
+def exam_files(path: str | Path) -> dict[str, Path]:
+    """The files of the exam that ``path`` belongs to, by kind (``ELE``, ``PAC``, ``CUR``).
+
+    Raises
+    ------
+    ReadError
+        If the name does not end in ``_ELE.CSV``, ``_PAC.CSV`` or ``_CUR.CSV``.
+    """
+    path = Path(path)
+    m = _SUFFIX.match(path.name)
+    if not m:
+        raise ReadError(path, "a Pentacam export's name ends in _ELE.CSV, _PAC.CSV or _CUR.CSV")
+    stem = m.group("stem").lower()
+    found = {m.group("kind").upper(): path}
+    folder = path.parent
+    if folder.is_dir():
+        for other in folder.iterdir():
+            mo = _SUFFIX.match(other.name)
+            if mo and mo.group("stem").lower() == stem and other.is_file():
+                found.setdefault(mo.group("kind").upper(), other)
+    return found
+
+
+def is_pentacam(path: str | Path) -> bool:
+    """Whether the name is a Pentacam export's (``…_ELE.CSV``, ``…_PAC.CSV``, ``…_CUR.CSV``)."""
+    return bool(_SUFFIX.match(Path(path).name))
+
+
+def _number(cell: str) -> float:
+    c = cell.strip()
+    if not c:
+        return math.nan
+    return float(c.replace(",", "."))
+
+
+def _parse(path: Path) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                                 dict[str, dict[str, str]], bool]:
+    """Blocks (label -> x, y, values with NaN), sections (kept and PATIENT) and the variant."""
+    lines = read_text(path, ("latin-1",))
+    declared = re.search(r"Matrixsize\s*X\s*;\s*(\d+)", "\n".join(lines[-400:]))
+    if declared and int(declared.group(1)) > MAX_MATRIX:
+        raise ReadError(path, f"[SYSTEM] declares a {declared.group(1)}-point matrix, more than "
+                              f"the {MAX_MATRIX} a reader accepts")
+    blocks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    sections: dict[str, dict[str, str]] = {}
+    header_lines = False
+    i, n_lines = 0, len(lines)
+    section: str | None = None
+    while i < n_lines:
+        line = lines[i]
+        text = line.strip().strip(";").strip()
+        if not text:
+            i += 1
+            continue
+        if text.startswith("["):
+            section = text.strip("[]").strip().upper()
+            sections.setdefault(section, {})
+            i += 1
+            continue
+        cells = line.split(";")
+        while cells and not cells[-1].strip():
+            cells.pop()
+        x = None
+        if section is None and len(cells) > 4:
+            try:
+                x = np.array([_number(c) for c in cells[1:]])
+            except ValueError:
+                x = None
+        if x is None or not np.isfinite(x).all() or not np.all(np.diff(x) > 0):
+            if section is None:
+                if blocks:
+                    raise ReadError(path, "expected a map's rows or a [SECTION]; found text "
+                                          "that is neither (wrong separator?)", i + 1)
+                header_lines = True
+            elif ";" in line:
+                key, _, value = line.partition(";")
+                sections[section][key.strip()] = value.strip().strip(";").strip()
+            i += 1
+            continue
+        n = len(x)
+        if n > MAX_MATRIX:
+            raise ReadError(path, f"a {n}-point map is larger than the {MAX_MATRIX} a reader "
+                                  "accepts", i + 1)
+        label = cells[0].strip().upper()
+        values = np.full((n, n), np.nan)
+        y = np.empty(n)
+        start = i + 1
+        for r in range(n):
+            k = start + r
+            if k >= n_lines or not lines[k].strip().strip(";") or lines[k].lstrip().startswith(
+                    "["):
+                raise ReadError(path, f"the {label or 'unlabelled'} map ends after {r} of its "
+                                      f"{n} rows (truncated)", k + 1 if k < n_lines else None)
+            row = lines[k].split(";")
+            try:
+                nums = [_number(c) for c in row[: n + 1]]
+            except ValueError:
+                raise ReadError(path, "a cell of the map is not a number", k + 1) from None
+            if any(c.strip() for c in row[n + 1:]):
+                raise ReadError(path, f"{len(row) - 1} values where the map has {n} columns "
+                                      "(inconsistent grid)", k + 1)
+            y[r] = nums[0]
+            values[r, : len(nums) - 1] = nums[1:]
+            if not math.isfinite(y[r]):
+                raise ReadError(path, "the row has no y position", k + 1)
+        if not np.all(np.diff(y) < 0):
+            raise ReadError(path, f"the {label or 'unlabelled'} map's y positions do not run "
+                                  "from top to bottom (inconsistent grid)", start + 1)
+        if label in blocks:
+            log.info("%s: a second %r map; the first is kept", path.name, label)
+        else:
+            blocks[label] = (x, y[::-1].copy(), values[::-1].copy())
+        i = start + n
+    if not blocks:
+        raise ReadError(path, "no map found (a Pentacam map starts with a line of x positions "
+                              "separated by ';')")
+    if header_lines:
+        for _, _, v in blocks.values():
+            v[v == -1.0] = np.nan
+    return blocks, sections, header_lines
+
+
+def _same_grid(path: Path, a: tuple[np.ndarray, np.ndarray], x: np.ndarray, y: np.ndarray,
+               label: str) -> None:
+    if a[0].shape != x.shape or a[1].shape != y.shape or not (
+            np.allclose(a[0], x) and np.allclose(a[1], y)):
+        raise ReadError(path, f"the {label} map's grid differs from the FRONT map's "
+                              "(inconsistent grid)")
+
+
+def _numbers(section: dict[str, str]) -> dict[str, float | str]:
+    out: dict[str, float | str] = {}
+    for key, value in section.items():
+        if _IDENTITY.search(key):
+            continue
+        first = value.split(";")[0].strip()
+        try:
+            num = float(first.replace(",", "."))
+        except ValueError:
+            if first and len(first) < 40:
+                out[key] = first
+            continue
+        if math.isfinite(num):
+            out[key] = num
+    return out
+
+
+def _scrub(name: str, identity: list[str]) -> str:
+    for word in identity:
+        if len(word) >= 2:
+            name = re.sub(re.escape(word), "*", name, flags=re.IGNORECASE)
+    return name
+
+
+def read_pentacam(path: str | Path) -> GridData:
+    """Read the Pentacam export set that ``path`` belongs to.
+
+    Parameters
+    ----------
+    path : str or Path
+        Any of the set's files (``…_ELE.CSV``, ``…_PAC.CSV``, ``…_CUR.CSV``).
+
+    Returns
+    -------
+    GridData
+        Fields in mm (curvatures in mm⁻¹, power in D), y ascending, NaN where missing,
+        apex at the origin; ``meta`` without any patient identity.
+
+    Raises
+    ------
+    ReadError
+        For a set without its ``_ELE`` file, a malformed file, or no FRONT map.
+    """
+    path = Path(path)
+    files = exam_files(path)
+    if "ELE" not in files:
+        raise ReadError(path, "no _ELE.CSV of the same exam beside it; the elevation is needed")
+    ele, sections, newer = _parse(files["ELE"])
+    identity: list[str] = []
+    general: dict[str, dict] = {}
+    exam: dict[str, str] = {}
+
+    def take(sec: dict[str, dict[str, str]]) -> None:
+        for name, content in sec.items():
+            if "PATIENT" in name:
+                identity.extend(w for v in content.values() for w in re.split(r"[\s,;]+", v)
+                                if w)
+            elif name in _KEEP_SECTIONS:
+                general.setdefault(_KEEP_SECTIONS[name], {}).update(_numbers(content))
+            elif name == "EXAMINATION":
+                exam.update({k: v for k, v in content.items()
+                             if re.search(r"date|time|eye|side", k, re.IGNORECASE)
+                             and not _IDENTITY.search(k)})
+
+    take(sections)
+    if "FRONT [MM]" in ele:
+        x, y, front = ele["FRONT [MM]"]
+    elif "FRONT" in ele:
+        x, y, front_um = ele["FRONT"]
+        front = front_um * 1e-3
+    else:
+        raise ReadError(files["ELE"], "has no FRONT elevation map")
+    fields = {ELEVATION: front}
+    if "BACK RELATED TO FRONT [MM]" in ele:
+        back = ele["BACK RELATED TO FRONT [MM]"]
+        _same_grid(files["ELE"], (x, y), back[0], back[1], "BACK related to FRONT [mm]")
+        fields["posterior_elevation"] = back[2]
+    elif "BACK RELATED TO FRONT" in ele:
+        back = ele["BACK RELATED TO FRONT"]
+        _same_grid(files["ELE"], (x, y), back[0], back[1], "BACK related to FRONT")
+        fields["posterior_elevation"] = back[2] * 1e-3
+    if "PAC" in files:
+        pac, sec, _ = _parse(files["PAC"])
+        take(sec)
+        label = "" if "" in pac else next(iter(pac))
+        px, py, thick = pac[label]
+        _same_grid(files["PAC"], (x, y), px, py, "pachymetry")
+        fields["thickness"] = thick * 1e-3
+    elif "posterior_elevation" in fields:
+        fields["thickness"] = fields["posterior_elevation"] - front
+    if "CUR" in files:
+        cur, sec, _ = _parse(files["CUR"])
+        take(sec)
+        for label, name in _CUR_FIELDS.items():
+            if label in cur:
+                cx, cy, v = cur[label]
+                _same_grid(files["CUR"], (x, y), cx, cy, label)
+                if name == "device_refractive_power":
+                    fields[name] = v
+                else:
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        fields[name] = np.where(np.abs(v) > 1e-9, 1.0 / v, np.nan)
+    if not np.isfinite(front).any():
+        raise ReadError(files["ELE"], "every value of the FRONT map is missing")
+    eye = None
+    for key, value in exam.items():
+        if re.search(r"eye|side", key, re.IGNORECASE):
+            v = value.strip().upper()
+            eye = "OD" if v in ("OD", "RIGHT", "R") else "OS" if v in ("OS", "LEFT", "L") else None
+    if eye is None:
+        m = re.search(r"(?:^|[_\W])(OD|OS)(?:[_\W]|$)", path.name, re.IGNORECASE)
+        eye = m.group(1).upper() if m else None
+    date = next((v for k, v in exam.items() if re.search(r"date", k, re.IGNORECASE)), None)
+    time_ = next((v for k, v in exam.items() if re.search(r"time", k, re.IGNORECASE)), None)
+    meta = {
+        "format": "pentacam",
+        "source": _scrub(path.name, identity),
+        "files": {k: _scrub(p.name, identity) for k, p in sorted(files.items())},
+        "eye": eye,
+        "exam_date": date,
+        "exam_time": time_,
+        "variant": "header" if newer else "plain",
+        "device": general,
+        "grid_shape": [int(len(y)), int(len(x))],
+        "grid_spacing_mm": float(np.max(np.diff(x))),
+    }
+    log.info("%s: Pentacam set %s, fields %s", meta["source"], sorted(files),
+             ", ".join(sorted(fields)))
+    return GridData(x, y, fields, meta, apex=(0.0, 0.0))
