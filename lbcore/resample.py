@@ -10,8 +10,10 @@ A reader returns one of three kinds of raw data:
 
 :func:`to_surface` resamples any of them onto the lattice of :func:`lbcore.mesh.disk_mesh`
 over a disc of radius ``aperture`` centred on the apex (or a given centre): a bicubic
-interpolating spline (C², ``scipy.interpolate.RectBivariateSpline``) on grids, the C¹
-Clough–Tocher interpolant on scattered points. By default the aperture is the largest
+interpolating spline (C², ``scipy.interpolate.RectBivariateSpline``) on grids; on
+scattered points a moving least-squares cubic with a compactly supported C² (Wendland)
+weight of fixed radius (four median neighbour spacings), C² too and insensitive to the
+sliver triangles a Delaunay-based interpolant (Clough–Tocher) meets on scattered samples. By default the aperture is the largest
 centred disc in which every field is complete.
 
 Frames: ``x, y`` as the file gives them (mm); the returned surface's vertices keep that frame
@@ -28,8 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
-from scipy.interpolate import CloughTocher2DInterpolator, RectBivariateSpline
-from scipy.spatial import ConvexHull, Delaunay, QhullError
+from scipy.interpolate import RectBivariateSpline
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from .mesh import disk_mesh
 from .surface import Surface
@@ -43,6 +45,7 @@ __all__ = [
     "find_apex",
     "complete_radius",
     "ELEVATION",
+    "moving_least_squares",
 ]
 
 log = logging.getLogger(__name__)
@@ -197,6 +200,51 @@ def complete_radius(data: GridData | PointData, centre: tuple[float, float]) -> 
     return max(0.0, float(dist.min()))
 
 
+def moving_least_squares(xy: np.ndarray, values: np.ndarray, query: np.ndarray,
+                         support: float | None = None, max_neighbours: int = 96) -> np.ndarray:
+    """Moving least-squares cubic of scattered samples at query points.
+
+    Parameters
+    ----------
+    xy : ndarray, shape (n, 2)
+        Sample positions, mm.
+    values : ndarray, shape (n,)
+    query : ndarray, shape (m, 2)
+    support : float, optional
+        Radius of the Wendland weight ``(1 − d/s)⁴ (4 d/s + 1)``, mm; default four median
+        nearest-neighbour spacings.
+    max_neighbours : int
+        Most samples used per query point (the nearest).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        NaN where fewer than 12 samples lie within the support.
+    """
+    tree = cKDTree(xy)
+    if support is None:
+        d, _ = tree.query(xy, k=2)
+        support = 4.0 * float(np.median(d[:, 1]))
+    dist, idx = tree.query(query, k=min(max_neighbours, len(xy)), distance_upper_bound=support)
+    inside = np.isfinite(dist)
+    idx = np.where(inside, idx, 0)
+    t = np.where(inside, dist / support, 1.0)
+    w = (1 - t) ** 4 * (4 * t + 1)
+    u = (xy[idx, 0] - query[:, None, 0]) / support
+    v = (xy[idx, 1] - query[:, None, 1]) / support
+    basis = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v,
+                      u**3, u * u * v, u * v * v, v**3], axis=-1)  # (m, k, 10)
+    wb = basis * w[..., None]
+    normal = np.einsum("mki,mkj->mij", wb, basis)
+    rhs = np.einsum("mki,mk->mi", wb, values[idx])
+    enough = inside.sum(axis=1) >= 12
+    normal[~enough] = np.eye(10)
+    coef = np.linalg.solve(normal, rhs[..., None])[..., 0]
+    out = coef[:, 0]
+    out[~enough] = np.nan
+    return out
+
+
 def _fill(values: np.ndarray) -> np.ndarray:
     """Fill NaN nodes of a grid: three rings by quadratic extrapolation, the rest nearest."""
     z = values.copy()
@@ -325,11 +373,10 @@ def to_surface(data: RawData, grid: int = 80, aperture: float | None = None,
         for name in data.fields:
             fields[name] = _sample_grid(data, name, qx, qy, box)
     elif isinstance(data, PointData):
-        tri = Delaunay(data.xy)
         for name, values in data.fields.items():
             ok = np.isfinite(values)
-            t = tri if ok.all() else Delaunay(data.xy[ok])
-            fields[name] = CloughTocher2DInterpolator(t, np.asarray(values)[ok])(qx, qy)
+            fields[name] = moving_least_squares(data.xy[ok], np.asarray(values)[ok],
+                                                np.column_stack([qx, qy]))
     else:
         for name, func in data.fields.items():
             fields[name] = np.asarray(func(qx, qy), dtype=float)

@@ -1,0 +1,1 @@
+"""Data files shipped with lbcore (installed as ``lbcore.resources``): sample surfaces."""
