@@ -201,7 +201,7 @@ def complete_radius(data: GridData | PointData, centre: tuple[float, float]) -> 
 
 
 def moving_least_squares(xy: np.ndarray, values: np.ndarray, query: np.ndarray,
-                         support: float | None = None, max_neighbours: int = 96) -> np.ndarray:
+                         support: float | None = None, max_neighbours: int = 48) -> np.ndarray:
     """Moving least-squares cubic of scattered samples at query points.
 
     Parameters
@@ -232,11 +232,21 @@ def moving_least_squares(xy: np.ndarray, values: np.ndarray, query: np.ndarray,
     w = (1 - t) ** 4 * (4 * t + 1)
     u = (xy[idx, 0] - query[:, None, 0]) / support
     v = (xy[idx, 1] - query[:, None, 1]) / support
-    basis = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v,
-                      u**3, u * u * v, u * v * v, v**3], axis=-1)  # (m, k, 10)
+    basis = np.empty(u.shape + (10,))  # (m, k, 10): 1, u, v, u², uv, v², u³, u²v, uv², v³
+    basis[..., 0] = 1.0
+    basis[..., 1] = u
+    basis[..., 2] = v
+    np.multiply(u, u, out=basis[..., 3])
+    np.multiply(u, v, out=basis[..., 4])
+    np.multiply(v, v, out=basis[..., 5])
+    np.multiply(basis[..., 3], u, out=basis[..., 6])
+    np.multiply(basis[..., 3], v, out=basis[..., 7])
+    np.multiply(basis[..., 5], u, out=basis[..., 8])
+    np.multiply(basis[..., 5], v, out=basis[..., 9])
     wb = basis * w[..., None]
-    normal = np.einsum("mki,mkj->mij", wb, basis)
-    rhs = np.einsum("mki,mk->mi", wb, values[idx])
+    wbt = wb.transpose(0, 2, 1)
+    normal = wbt @ basis
+    rhs = (wbt @ values[idx][..., None])[..., 0]
     enough = inside.sum(axis=1) >= 12
     normal[~enough] = np.eye(10)
     coef = np.linalg.solve(normal, rhs[..., None])[..., 0]

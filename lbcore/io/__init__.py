@@ -142,7 +142,8 @@ def read_raw(path: str | Path, format: str = "auto", **options: object
     func = READERS[name].load()
     accepted = inspect.signature(func).parameters
     kwargs = {k: v for k, v in options.items() if k in accepted and v is not None}
-    log.info("reading %s as %s", p.name, name)
+    # not the file's name: an export's may hold the patient's (the reader logs a scrubbed one)
+    log.info("reading a %s file", name)
     return func(p, **kwargs)
 
 

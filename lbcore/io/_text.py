@@ -96,7 +96,7 @@ def detect_separator(lines: list[str]) -> tuple[str | None, bool]:
         # "1,5 2,25 3,0": white space between numbers with decimal commas
         tokens = text.split()
         if len(sample) and all(len(ln.split()) > 1 for ln in sample) and all(
-                _NUMBER.match(t) and "." not in t for t in tokens):
+                (_NUMBER.match(t) and "." not in t) or t.lower() == "nan" for t in tokens):
             sep = None
         else:
             sep = ","
@@ -117,7 +117,7 @@ def split(line: str, sep: str | None) -> list[str]:
 def parse_number(cell: str, decimal_comma: bool) -> float | None:
     """A cell's number, NaN for an empty or NaN cell, None if it is not a number."""
     c = cell.strip().strip('"')
-    if c == "" or c.lower() in ("nan", "-nan", "na", "n/a"):
+    if c == "" or c.lower() in ("nan", "-nan", "na", "n/a"):  # also in detect_separator
         return math.nan
     if decimal_comma:
         c = c.replace(",", ".")

@@ -117,7 +117,8 @@ def read_grid(path: str | Path, units: str = "mm",
         return _columns(path, table, scale, missing, meta)
     # a matrix: x header row, then y + values
     first_line, header = rows[0]
-    x = header[1:]
+    # the corner cell may be left out (white space separated matrices)
+    x = header if len(rows) > 1 and len(header) == len(rows[1][1]) - 1 else header[1:]
     if len(x) < 4:
         raise ReadError(path, "neither three columns x, y, z nor a matrix with an x header "
                               "row of at least 4 positions", first_line)

@@ -34,6 +34,7 @@ from __future__ import annotations
 import logging
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -99,15 +100,35 @@ def _number(cell: str) -> float:
     return float(c.replace(",", "."))
 
 
-def _parse(path: Path) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                                 dict[str, dict[str, str]], bool]:
-    """Blocks (label -> x, y, values with NaN), sections (kept and PATIENT) and the variant."""
+def _row(line: str, n: int) -> list[float] | None:
+    """The first ``n + 1`` numbers of a map's row (NaN for empty cells); None if a cell is not
+    a number or a further cell is not empty."""
+    cells = line.replace(",", ".").split(";")
+    if any(c.strip() for c in cells[n + 1:]):
+        return None
+    try:
+        return [float(c) if c else math.nan for c in cells[: n + 1]]
+    except ValueError:
+        try:
+            return [_number(c) for c in cells[: n + 1]]
+        except ValueError:
+            return None
+
+
+def _parse(path: Path, want: Callable[[set[str]], set[str]] | None = None
+           ) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                      dict[str, dict[str, str]], bool]:
+    """Blocks (label -> x, y ascending, values with NaN), sections, and whether the file is
+    the newer variant.
+
+    ``want(labels) -> labels`` picks the maps to parse among those found (default all).
+    """
     lines = read_text(path, ("latin-1",))
     declared = re.search(r"Matrixsize\s*X\s*;\s*(\d+)", "\n".join(lines[-400:]))
     if declared and int(declared.group(1)) > MAX_MATRIX:
         raise ReadError(path, f"[SYSTEM] declares a {declared.group(1)}-point matrix, more than "
                               f"the {MAX_MATRIX} a reader accepts")
-    blocks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    starts: dict[str, tuple[int, np.ndarray]] = {}
     sections: dict[str, dict[str, str]] = {}
     header_lines = False
     i, n_lines = 0, len(lines)
@@ -123,18 +144,19 @@ def _parse(path: Path) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarr
             sections.setdefault(section, {})
             i += 1
             continue
-        cells = line.split(";")
-        while cells and not cells[-1].strip():
-            cells.pop()
         x = None
-        if section is None and len(cells) > 4:
-            try:
-                x = np.array([_number(c) for c in cells[1:]])
-            except ValueError:
-                x = None
+        if section is None:
+            cells = line.split(";")
+            while cells and not cells[-1].strip():
+                cells.pop()
+            if len(cells) > 4:
+                try:
+                    x = np.array([_number(c) for c in cells[1:]])
+                except ValueError:
+                    x = None
         if x is None or not np.isfinite(x).all() or not np.all(np.diff(x) > 0):
             if section is None:
-                if blocks:
+                if starts:
                     raise ReadError(path, "expected a map's rows or a [SECTION]; found text "
                                           "that is neither (wrong separator?)", i + 1)
                 header_lines = True
@@ -147,43 +169,55 @@ def _parse(path: Path) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarr
         if n > MAX_MATRIX:
             raise ReadError(path, f"a {n}-point map is larger than the {MAX_MATRIX} a reader "
                                   "accepts", i + 1)
-        label = cells[0].strip().upper()
-        values = np.full((n, n), np.nan)
-        y = np.empty(n)
-        start = i + 1
+        label = line.split(";")[0].strip().upper()
         for r in range(n):
-            k = start + r
+            k = i + 1 + r
             if k >= n_lines or not lines[k].strip().strip(";") or lines[k].lstrip().startswith(
                     "["):
                 raise ReadError(path, f"the {label or 'unlabelled'} map ends after {r} of its "
-                                      f"{n} rows (truncated)", k + 1 if k < n_lines else None)
-            row = lines[k].split(";")
-            try:
-                nums = [_number(c) for c in row[: n + 1]]
-            except ValueError:
-                raise ReadError(path, "a cell of the map is not a number", k + 1) from None
-            if any(c.strip() for c in row[n + 1:]):
-                raise ReadError(path, f"{len(row) - 1} values where the map has {n} columns "
-                                      "(inconsistent grid)", k + 1)
-            y[r] = nums[0]
-            values[r, : len(nums) - 1] = nums[1:]
-            if not math.isfinite(y[r]):
-                raise ReadError(path, "the row has no y position", k + 1)
-        if not np.all(np.diff(y) < 0):
-            raise ReadError(path, f"the {label or 'unlabelled'} map's y positions do not run "
-                                  "from top to bottom (inconsistent grid)", start + 1)
-        if label in blocks:
+                                      f"{n} rows (truncated)", min(k + 1, n_lines))
+        if label in starts:
             log.info("%s: a second %r map; the first is kept", path.name, label)
         else:
-            blocks[label] = (x, y[::-1].copy(), values[::-1].copy())
-        i = start + n
-    if not blocks:
+            starts[label] = (i, x)
+        i += 1 + n
+    if not starts:
         raise ReadError(path, "no map found (a Pentacam map starts with a line of x positions "
                               "separated by ';')")
-    if header_lines:
-        for _, _, v in blocks.values():
-            v[v == -1.0] = np.nan
+    chosen = set(starts) if want is None else want(set(starts))
+    blocks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    for label in chosen:
+        i, x = starts[label]
+        n = len(x)
+        rows = []
+        for k in range(i + 1, i + 1 + n):
+            row = _row(lines[k], n)
+            if row is None:
+                raise ReadError(path, f"a row of the {label or 'unlabelled'} map has a cell "
+                                      f"that is not a number, or more than {n} values "
+                                      "(inconsistent grid)", k + 1)
+            rows.append(row + [math.nan] * (n + 1 - len(row)))
+        table = np.array(rows)
+        y = table[:, 0]
+        if not np.isfinite(y).all() or not np.all(np.diff(y) < 0):
+            raise ReadError(path, f"the {label or 'unlabelled'} map's y positions do not run "
+                                  "from top to bottom (inconsistent grid)", i + 2)
+        values = table[::-1, 1:].copy()
+        if header_lines:
+            values[values == -1.0] = np.nan
+        blocks[label] = (x, y[::-1].copy(), values)
     return blocks, sections, header_lines
+
+
+def _ele_maps(labels: set[str]) -> set[str]:
+    """The elevation maps worth parsing: FRONT and BACK related to FRONT, in mm if there."""
+    out = set()
+    for name in ("FRONT", "BACK RELATED TO FRONT"):
+        if f"{name} [MM]" in labels:
+            out.add(f"{name} [MM]")
+        elif name in labels:
+            out.add(name)
+    return out
 
 
 def _same_grid(path: Path, a: tuple[np.ndarray, np.ndarray], x: np.ndarray, y: np.ndarray,
@@ -241,7 +275,7 @@ def read_pentacam(path: str | Path) -> GridData:
     files = exam_files(path)
     if "ELE" not in files:
         raise ReadError(path, "no _ELE.CSV of the same exam beside it; the elevation is needed")
-    ele, sections, newer = _parse(files["ELE"])
+    ele, sections, newer = _parse(files["ELE"], _ele_maps)
     identity: list[str] = []
     general: dict[str, dict] = {}
     exam: dict[str, str] = {}
@@ -276,7 +310,7 @@ def read_pentacam(path: str | Path) -> GridData:
         _same_grid(files["ELE"], (x, y), back[0], back[1], "BACK related to FRONT")
         fields["posterior_elevation"] = back[2] * 1e-3
     if "PAC" in files:
-        pac, sec, _ = _parse(files["PAC"])
+        pac, sec, _ = _parse(files["PAC"], lambda labels: {"" if "" in labels else min(labels)})
         take(sec)
         label = "" if "" in pac else next(iter(pac))
         px, py, thick = pac[label]
@@ -285,7 +319,7 @@ def read_pentacam(path: str | Path) -> GridData:
     elif "posterior_elevation" in fields:
         fields["thickness"] = fields["posterior_elevation"] - front
     if "CUR" in files:
-        cur, sec, _ = _parse(files["CUR"])
+        cur, sec, _ = _parse(files["CUR"], lambda labels: labels & set(_CUR_FIELDS))
         take(sec)
         for label, name in _CUR_FIELDS.items():
             if label in cur:
