@@ -256,7 +256,12 @@ def moving_least_squares(xy: np.ndarray, values: np.ndarray, query: np.ndarray,
 
 
 def _fill(values: np.ndarray) -> np.ndarray:
-    """Fill NaN nodes of a grid: three rings by quadratic extrapolation, the rest nearest."""
+    """Fill NaN nodes of a grid: three rings by quadratic extrapolation, the rest nearest.
+
+    Each ring's node takes the mean of the quadratic (else linear) extrapolations along the
+    grid's rows, columns and diagonals from the nodes already known, so the interpolating
+    spline meets a smooth continuation beyond the data, not a step.
+    """
     z = values.copy()
     valid = np.isfinite(z)
     if valid.all():
