@@ -59,6 +59,7 @@ def _rows(path: Path, lines: list[str]) -> tuple[list[tuple[int, np.ndarray]], s
     """Numeric rows (line number, values) after any text header; trailing empty cells go."""
     sep, comma = detect_separator(lines)
     rows: list[tuple[int, np.ndarray]] = []
+    names_seen = False
     for number, line in enumerate(lines, start=1):
         text = line.strip()
         if not text or text.startswith("#"):
@@ -67,14 +68,18 @@ def _rows(path: Path, lines: list[str]) -> tuple[list[tuple[int, np.ndarray]], s
         while len(cells) > 1 and cells[-1] == "":
             cells.pop()
         values = parse_row(cells, comma)
-        if values is None and not rows and len(rows) == 0:
+        if values is None and not rows:
             # a label in the first cell of the x header row, or a text header line
             values = parse_row(cells[1:], comma) if len(cells) > 4 else None
             if values is not None:
                 values = np.concatenate([[math.nan], values])
-            elif all(parse_row([c], comma) is None for c in cells):
-                continue  # a header of names ("x;y;z")
+            elif not names_seen and len(cells) > 1 and all(
+                    parse_row([c], comma) is None for c in cells):
+                names_seen = True
+                continue  # one header line of names ("x;y;z")
         if values is None:
+            if not rows and not any(ch.isdigit() for ln in lines for ch in ln):
+                raise ReadError(path, "no numbers in the file")
             shown = text if len(text) <= 40 else text[:37] + "..."
             raise ReadError(path, f"expected numbers separated by {_SEP_NAME[sep]}, "
                                   f"found {shown!r}", number)
