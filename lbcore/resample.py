@@ -13,8 +13,8 @@ over a disc of radius ``aperture`` centred on the apex (or a given centre): a bi
 interpolating spline (C², ``scipy.interpolate.RectBivariateSpline``) on grids; on
 scattered points a moving least-squares cubic with a compactly supported C² (Wendland)
 weight of fixed radius (four median neighbour spacings), C² too and insensitive to the
-sliver triangles a Delaunay-based interpolant (Clough–Tocher) meets on scattered samples. By default the aperture is the largest
-centred disc in which every field is complete.
+sliver triangles a Delaunay-based interpolant (Clough–Tocher) meets on scattered samples.
+By default the aperture is the largest centred disc in which every field is complete.
 
 Frames: ``x, y`` as the file gives them (mm); the returned surface's vertices keep that frame
 (lattice + centre), and its ``xy`` are the lattice offsets from the centre, so

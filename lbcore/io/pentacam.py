@@ -101,8 +101,10 @@ def _number(cell: str) -> float:
 
 
 def _row(line: str, n: int) -> list[float] | None:
-    """The first ``n + 1`` numbers of a map's row (NaN for empty cells); None if a cell is not
-    a number or a further cell is not empty."""
+    """The first ``n + 1`` numbers of a map's row (NaN for empty cells).
+
+    None if a cell is not a number or a further cell is not empty.
+    """
     cells = line.replace(",", ".").split(";")
     if any(c.strip() for c in cells[n + 1:]):
         return None
@@ -118,9 +120,9 @@ def _row(line: str, n: int) -> list[float] | None:
 def _parse(path: Path, want: Callable[[set[str]], set[str]] | None = None
            ) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
                       dict[str, dict[str, str]], bool]:
-    """Blocks (label -> x, y ascending, values with NaN), sections, and whether the file is
-    the newer variant.
+    """Blocks (label -> x, y ascending, values with NaN), sections, and the variant.
 
+    The variant is True for the newer one (a header before the maps).
     ``want(labels) -> labels`` picks the maps to parse among those found (default all).
     """
     lines = read_text(path, ("latin-1",))
