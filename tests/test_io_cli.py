@@ -55,18 +55,18 @@ def test_out_by_extension_has_every_field(tmp_path, ext, capsys):
     assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no temporary file left
 
 
-def test_distance_between_model_and_measured(tmp_path):
+def test_distance_between_model_and_measured(tmp_path, capsys):
     a, b = tmp_path / "model.npz", tmp_path / "file.npz"
-    assert run("analyze", "--grid", "10", "--k", "12", "--out", str(a)).returncode == 0
-    p = run("analyze", "--input", GRID, "--aperture", "5", "--grid", "10", "--k", "12",
-            "--out", str(b))
-    assert p.returncode == 0, p.stderr
+    assert main(["analyze", "--grid", "10", "--k", "12", "--out", str(a)]) == 0
+    assert main(["analyze", "--input", GRID, "--aperture", "5", "--grid", "10", "--k", "12",
+                 "--out", str(b)]) == 0
+    capsys.readouterr()
     for field in ("gaussian", "mean"):
-        d = run("distance", str(a), str(b), "--field", field)
-        assert d.returncode == 0, d.stderr
-        assert 0 <= json.loads(d.stdout)["distance"] < 0.05  # the same surface, resampled
-    d = run("distance", str(a), str(b), "--field", "thickness")
-    assert d.returncode == 2 and "thickness" in d.stderr
+        assert main(["distance", str(a), str(b), "--field", field]) == 0
+        d = json.loads(capsys.readouterr().out)["distance"]
+        assert 0 <= d < 0.05  # the same surface, resampled
+    assert main(["distance", str(a), str(b), "--field", "thickness"]) == 2
+    assert "thickness" in capsys.readouterr().err
 
 
 def test_fit_returns_a_written_biconic(tmp_path, capsys):
@@ -121,14 +121,17 @@ def bad_files(tmp):
     yield w("file.xyz1", "1 2 3\n"), "unknown kind of file"
 
 
-def test_bad_files_one_line_exit_2(tmp_path):
+def test_bad_files_one_line_exit_2(tmp_path, capsys):
     for path, words in bad_files(tmp_path):
-        p = run("analyze", "--input", str(path), "--grid", "6", "--k", "4")
-        lines = p.stderr.strip().splitlines()
-        assert p.returncode == 2, (path, p.stderr)
-        assert len(lines) == 1 and str(path.name) in lines[0], p.stderr
+        assert main(["analyze", "--input", str(path), "--grid", "6", "--k", "4"]) == 2, path
+        captured = capsys.readouterr()
+        lines = captured.err.strip().splitlines()
+        assert len(lines) == 1 and str(path.name) in lines[0], captured.err
         assert any(w in lines[0] for w in words.split("|")), (words, lines[0])
-        assert "Traceback" not in p.stderr
+        assert not captured.out
+    # and as a process: status 2, one line, no traceback, nothing from VTK
+    p = run("analyze", "--input", str(tmp_path / "mesh.stl"), "--grid", "6", "--k", "4")
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
 
 
 @pytest.mark.parametrize("args, words", [

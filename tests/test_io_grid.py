@@ -64,10 +64,10 @@ def test_default_aperture_is_the_complete_disc(tmp_path):
     f.write_text(matrix_text(radius=4.0))
     s = read_surface(f, grid=10)
     # the nearest missing node is (4.0, 0.2) at 4.005 mm; less one cell diagonal (0.283 mm),
-    # floored to 0.01 mm (the apex is 1.7 µm off the origin)
+    # floored to 0.01 mm (the apex is a few µm off the origin)
     assert s.meta["aperture_mm"] == pytest.approx(3.72)
     apex = s.meta["centre_mm"]
-    assert np.hypot(*apex) < 0.01  # test A's apex is 1.7 µm from the origin
+    assert np.hypot(*apex) < 0.01  # test A's bump moves its apex 1.6 µm off the origin
 
 
 def test_xyz_columns_on_a_lattice_are_a_grid_else_points(tmp_path):

@@ -16,6 +16,7 @@ keyword arguments of its function that :func:`read_surface` passes on (``units``
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import logging
@@ -141,10 +142,29 @@ def read_raw(path: str | Path, format: str = "auto", **options: object
     name = detect_format(p) if format == "auto" else format
     func = READERS[name].load()
     accepted = inspect.signature(func).parameters
-    kwargs = {k: v for k, v in options.items() if k in accepted and v is not None}
+    kwargs = tuple(sorted((k, v) for k, v in options.items()
+                          if k in accepted and v is not None))
+    try:
+        stamp = (p.stat().st_mtime_ns, p.stat().st_size, p.resolve().parent.stat().st_mtime_ns)
+    except OSError:
+        stamp = None  # the reader says what is wrong
+    if stamp is None:
+        return func(p, **dict(kwargs))
+    return _read_cached(name, str(p.resolve()), stamp, kwargs)
+
+
+@functools.lru_cache(maxsize=4)
+def _read_cached(name: str, path: str, stamp: tuple[int, int, int],
+                 kwargs: tuple[tuple[str, object], ...]
+                 ) -> GridData | PointData | FunctionData | Surface:
+    """The reader's result, kept while the file (size, time) and its folder are unchanged.
+
+    The viewer re-resamples one file as its sliders move; a reread would cost a parse each
+    time. Callers must not modify what it returns (nothing in lbcore does).
+    """
     # not the file's name: an export's may hold the patient's (the reader logs a scrubbed one)
     log.info("reading a %s file", name)
-    return func(p, **kwargs)
+    return READERS[name].load()(Path(path), **dict(kwargs))
 
 
 def read_surface(path: str | Path, format: str = "auto", *, units: str = "mm",
