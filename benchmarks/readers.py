@@ -2,8 +2,9 @@
 
 1. Speed: the model's surface stage (``build_surface``) and the same stage reading the shipped
    141 x 141 Pentacam set (ELE + PAC + CUR) or the gridded CSV, resampled to the same lattice,
-   median of a few runs, side by side; then the rest of the pipeline once (curvature,
-   operators, eigensolve) for scale.
+   median of a few runs, side by side: parsed each time (as a file is first opened), and
+   resampled only (the parse cached, as when the viewer's aperture or density changes);
+   then the rest of the pipeline once (curvature, operators, eigensolve) for scale.
 2. Curvature: test A written as a 0.1 mm grid file (as a device samples it), read back and
    resampled, against the model path at the same lattice: relative RMS error of K and H
    (r < 4.5 mm), with and without noise.
@@ -24,7 +25,7 @@ import numpy as np
 
 from lbcore.analysis import InputSpec, Settings, analyze, build_surface
 from lbcore.curvature import estimate_curvature, relative_rms
-from lbcore.io import read_surface
+from lbcore.io import _read_cached, read_surface
 from lbcore.io.samples import sample_path, write_grid
 from lbcore.model import PRESETS, evaluate, exact_curvature
 from lbcore.surface import Surface, model_surface
@@ -46,15 +47,23 @@ def speed(grid: int, repeats: int, k: int) -> None:
             str(sample_path("pentacam/EXAMPLE_OD_ELE.CSV")), aperture=5.0),
         "grid CSV 115 x 115": InputSpec(str(sample_path("elevation_grid.csv")), aperture=5.0),
     }
-    print(f"| surface stage, {grid} steps | vertices | median s | added s | ratio |")
-    print("| --- | ---: | ---: | ---: | ---: |")
+    print(f"| surface stage, {grid} steps | vertices | read + resample s | added s | ratio "
+          "| resample only s |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
     base = None
+
+    def cold(s: Settings) -> None:
+        _read_cached.cache_clear()  # the file parsed each time, as when it is first opened
+        build_surface(s)
+
     for name, spec in inputs.items():
         s = Settings(grid=grid, input=spec)
         surf = build_surface(s)
-        t = median_time(lambda s=s: build_surface(s), repeats)
+        t = median_time(lambda s=s: cold(s), repeats)
+        warm = median_time(lambda s=s: build_surface(s), repeats)
         base = t if base is None else base
-        print(f"| {name} | {surf.n_vertices} | {t:.3f} | {t - base:+.3f} | {t / base:.1f} |")
+        print(f"| {name} | {surf.n_vertices} | {t:.3f} | {t - base:+.3f} | {t / base:.1f} "
+              f"| {warm:.3f} |")
     for name, spec in list(inputs.items())[:2]:
         result = analyze(Settings(grid=grid, k=k, input=spec))
         tm = result.timings

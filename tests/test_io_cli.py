@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from lbcore.analysis import load_npz
 from lbcore.cli import main
 from lbcore.fit import fit_biconic
 from lbcore.io.meshes import read_mesh_arrays
@@ -67,6 +68,9 @@ def test_distance_between_model_and_measured(tmp_path, capsys):
         assert 0 <= d < 0.05  # the same surface, resampled
     assert main(["distance", str(a), str(b), "--field", "thickness"]) == 2
     assert "thickness" in capsys.readouterr().err
+    loaded = load_npz(b)
+    assert loaded.surface.meta["format"] == "grid" and loaded.surface.meta["aperture_mm"] == 5.0
+    assert load_npz(a).surface.meta is None
 
 
 def test_fit_returns_a_written_biconic(tmp_path, capsys):
