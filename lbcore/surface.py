@@ -204,6 +204,13 @@ def scaled(surface: Surface, factor: float) -> Surface:
         "mean_curvature_exact": -1,
         "gaussian_curvature_exact": -2,
     }
-    fields = {k: v * factor ** power.get(k, 0) for k, v in surface.fields.items()}
+
+    def exponent(name: str) -> int:
+        if name in power:
+            return power[name]
+        # a device's curvature maps (Pentacam sagittal/tangential, mm⁻¹) scale as H does
+        return -1 if name.startswith("device_") and "curvature" in name else 0
+
+    fields = {k: v * factor ** exponent(k) for k, v in surface.fields.items()}
     # ``xy`` labels each vertex by its place in the model; it stays as it is.
     return replace(surface, vertices=surface.vertices * factor, fields=fields)

@@ -117,3 +117,18 @@ def test_written_model_gives_the_model_paths_curvature_error(tmp_path):
                         relative_rms(est.mean, exact["mean"], mask))
     for m, r in zip(errors["model"], errors["file"], strict=True):
         assert abs(r - m) <= 0.10 * m, errors
+
+
+def test_settings_input_with_noise_motion_and_scale():
+    from lbcore.analysis import InputSpec, Settings, build_surface
+
+    spec = InputSpec(str(sample_path("elevation_grid.csv")), aperture=5.0)
+    clean = build_surface(Settings(grid=20, input=spec))
+    noisy = build_surface(Settings(grid=20, input=spec, snr_db=90.0, seed=3))
+    diff = noisy.vertices[:, 2] - clean.vertices[:, 2]
+    assert abs(diff.std() / 10 ** (-90 / 20) - 1) < 0.1
+    np.testing.assert_array_equal(noisy.vertices[:, :2], clean.vertices[:, :2])
+    big = build_surface(Settings(grid=20, input=spec, scale=2.0))
+    np.testing.assert_allclose(big.vertices, 2 * clean.vertices)
+    np.testing.assert_allclose(big.fields["elevation"], 2 * clean.fields["elevation"])
+    assert big.meta == clean.meta and big.meta["aperture_mm"] == 5.0
