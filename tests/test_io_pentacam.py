@@ -156,3 +156,14 @@ def test_bad_sets(tmp_path):
                             encoding="latin-1")
     with pytest.raises(ValueError, match="no map found"):
         read_raw(files["ELE"])
+
+
+def test_shipped_samples_are_what_the_generator_writes(tmp_path):
+    from lbcore.io.samples import write_samples
+
+    write_samples(tmp_path)
+    shipped = sample_path()
+    names = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    assert len(names) == 7
+    for name in names:
+        assert (tmp_path / name).read_bytes() == (shipped / name).read_bytes(), name
