@@ -24,6 +24,7 @@ from .curvature import DEFAULT_METHOD, CurvatureEstimate, estimate_curvature, re
 from .eigen import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
 from .model import PRESETS, CorneaParams
 from .operators import Operators, assemble
+from .readouts import MAP_FIELDS, maps_for
 from .spectral import DNA_BANDWIDTH, dna_distance, project, reconstruct, shape_dna
 from .surface import Surface, euler_rotation, model_surface, moved, scaled
 
@@ -31,6 +32,7 @@ __all__ = [
     "Settings",
     "Analysis",
     "FIELDS",
+    "PAPER_FIELDS",
     "build_surface",
     "analyze",
     "field_shape_dna",
@@ -41,12 +43,17 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Scalar fields with a spectrum: short name -> per-vertex array name.
+#: Scalar fields with a spectrum: short name -> per-vertex array name. The clinical
+#: maps of :mod:`lbcore.readouts` (dioptres, µm) are fields like the others.
 FIELDS: dict[str, str] = {
     "gaussian": "gaussian_curvature",
     "mean": "mean_curvature",
     "thickness": "thickness",
+    **{name: name for name in MAP_FIELDS},
 }
+
+#: The fields of the paper's figures and tables (§3).
+PAPER_FIELDS: tuple[str, ...] = ("gaussian", "mean", "thickness")
 
 #: Curvature errors are measured over vertices with r below this, mm (the paper's rim is noisy).
 ERROR_RADIUS = 4.5
@@ -117,18 +124,22 @@ def build_surface(settings: Settings) -> Surface:
 def field_values(surface: Surface, curvature: CurvatureEstimate, name: str) -> np.ndarray:
     """A per-vertex field, shape (n,), by short (``gaussian``) or full name.
 
-    Curvature comes from the estimate, anything else from the surface's fields.
+    Curvature comes from the estimate, the clinical maps (``axial_power``,
+    ``tangential_power`` in D, ``bfs_elevation``, ``pachymetry`` in µm) from
+    :func:`lbcore.readouts.maps_for`, anything else from the surface's fields.
 
     Raises
     ------
     ValueError
-        For an unknown name.
+        For an unknown name (or pachymetry without a thickness).
     """
     full = FIELDS.get(name, name)
     if full == "gaussian_curvature":
         return curvature.gaussian
     if full == "mean_curvature":
         return curvature.mean
+    if full in MAP_FIELDS:
+        return maps_for(surface, curvature).field(full)
     if full in surface.fields:
         return surface.fields[full]
     raise ValueError(f"unknown field {name!r}; allowed: {', '.join(FIELDS)}")

@@ -107,14 +107,26 @@ def fit_sphere(points: np.ndarray, radius: float | None = None,
         def res(c: np.ndarray) -> np.ndarray:
             return (np.linalg.norm(q - c, axis=1) - radius) * sw
 
-        fit = least_squares(res, c0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        def jac(c: np.ndarray) -> np.ndarray:
+            d = q - c
+            return -d / np.linalg.norm(d, axis=1)[:, None] * sw[:, None]
+
+        fit = least_squares(res, c0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15,
+                            gtol=1e-15)
         centre, r = fit.x, float(radius)
     else:
         def res(x: np.ndarray) -> np.ndarray:
             return (np.linalg.norm(q - x[:3], axis=1) - x[3]) * sw
 
-        fit = least_squares(res, np.r_[c0, r0], method="lm", xtol=1e-15, ftol=1e-15,
-                            gtol=1e-15)
+        def jac(x: np.ndarray) -> np.ndarray:
+            d = q - x[:3]
+            out = np.empty((len(q), 4))
+            out[:, :3] = -d / np.linalg.norm(d, axis=1)[:, None]
+            out[:, 3] = -1.0
+            return out * sw[:, None]
+
+        fit = least_squares(res, np.r_[c0, r0], jac=jac, method="lm", xtol=1e-15,
+                            ftol=1e-15, gtol=1e-15)
         centre, r = fit.x[:3], float(abs(fit.x[3]))
     d = np.linalg.norm(q - centre, axis=1) - r
     rms = float(np.sqrt(np.sum(w * d * d) / w.sum()))

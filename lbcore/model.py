@@ -6,8 +6,15 @@ derivatives, from which the exact Gaussian, mean and principal curvatures follow
 These exact values are the ground truth every mesh estimator is measured against.
 
 Conventions: lengths in mm, curvatures in mm⁻¹ (Gaussian curvature in mm⁻²). The
-surface normal points towards +z (away from the eye's interior when z grows
-outwards), so the undeformed cornea has ``H > 0`` and ``K > 0``.
+surface normal points towards +z (towards the centre of curvature: z is the sag,
+growing from the apex into the eye), so the undeformed cornea has ``H > 0`` and
+``K > 0``.
+
+The bump's sign: Eq. (8) adds the bump to the sag, so the paper's ``h0 > 0`` moves
+the anterior surface into the eye — a local *depression*, which flattens (lowers
+the power). A keratoconus cone protrudes: ``bump_sign = −1`` subtracts the bump
+from the sag instead, so ``h0 > 0`` is then a protrusion that steepens. The
+thickness of Eq. (9), ``base_thickness − bump``, thins under the bump either way.
 """
 
 from __future__ import annotations
@@ -49,6 +56,10 @@ class CorneaParams:
         Radius of the circular domain, mm (> 0).
     base_thickness : float
         Thickness without the bump, mm (> 0); Eq. (9) uses 0.5 mm.
+    bump_sign : float
+        +1 (default, the paper's Eq. 8): the bump is added to the sag, so ``h0 > 0``
+        is a depression; −1: the bump is subtracted (the protruding form, a cone
+        for ``h0 > 0``). The thickness is ``base_thickness − bump`` either way.
     """
 
     rx: float = 7.79
@@ -63,6 +74,7 @@ class CorneaParams:
     piston: float = 10.0
     aperture: float = 5.0
     base_thickness: float = 0.5
+    bump_sign: float = 1.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -93,6 +105,11 @@ class CorneaParams:
                     f"inside the {self.aperture:g} mm aperture: need {qn} < {limit:.4g} "
                     f"(or a larger {rn})"
                 )
+        if self.bump_sign not in (1.0, -1.0):
+            raise ValueError(
+                f"bump_sign must be +1 (the paper's Eq. 8: h0 > 0 is a depression) or -1 "
+                f"(protruding: h0 > 0 is a cone), got {self.bump_sign!r}"
+            )
         if self.h0 >= self.base_thickness:
             raise ValueError(
                 f"h0={self.h0:g} mm must be < base_thickness={self.base_thickness:g} mm "
@@ -121,12 +138,14 @@ class CorneaParams:
 
 #: Names accepted by ``--set`` and ``CorneaParams.with_values``.
 PARAM_NAMES: tuple[str, ...] = (
-    "rx", "ry", "qx", "qy", "h0", "sigma_x", "sigma_y", "x0", "y0", "piston",
+    "rx", "ry", "qx", "qy", "h0", "sigma_x", "sigma_y", "x0", "y0", "piston", "bump_sign",
 )
 
-#: Named parameter sets: the paper's test A (§3) and the three stages of Fig. 5.
+#: Named parameter sets: the paper's test A (§3), the three stages of Fig. 5, and
+#: test A with its bump protruding (a cone) instead of depressed.
 PRESETS: dict[str, CorneaParams] = {
     "A": CorneaParams(),
+    "A-protruding": CorneaParams(bump_sign=-1.0),
     "fig5-A": CorneaParams(h0=0.264, sigma_x=0.98, sigma_y=0.98),
     "fig5-B": CorneaParams(h0=0.332, sigma_x=1.49, sigma_y=1.49),
     "fig5-C": CorneaParams(h0=0.4, sigma_x=2.0, sigma_y=2.0),
@@ -171,6 +190,8 @@ def _bump(p: CorneaParams, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ..
 def evaluate(p: CorneaParams, x: np.ndarray, y: np.ndarray) -> ModelGeometry:
     """Evaluate Eq. (8), Eq. (9) and the exact derivatives of Eq. (8).
 
+    With ``p.bump_sign = −1`` the bump is subtracted from the sag (the protruding form).
+
     Parameters
     ----------
     p : CorneaParams
@@ -210,13 +231,15 @@ def evaluate(p: CorneaParams, x: np.ndarray, y: np.ndarray) -> ModelGeometry:
     uyy = -qyy / w**2 + 2 * qy**2 / w**3
     uxy = -qxy / w**2 + 2 * qx * qy / w**3
     g, gx, gy, gxx, gxy, gyy = _bump(p, x, y)
+    thickness = p.base_thickness - g
+    sign = p.bump_sign
+    g, gx, gy, gxx, gxy, gyy = (sign * a_ for a_ in (g, gx, gy, gxx, gxy, gyy))
     z = p.piston + s * u + g
     zx = sx * u + s * ux + gx
     zy = sy * u + s * uy + gy
     zxx = sxx * u + 2 * sx * ux + s * uxx + gxx
     zyy = syy * u + 2 * sy * uy + s * uyy + gyy
     zxy = sx * uy + sy * ux + s * uxy + gxy
-    thickness = p.base_thickness - g
     return ModelGeometry(z, zx, zy, zxx, zxy, zyy, thickness)
 
 

@@ -72,6 +72,15 @@ class CurvatureEstimate:
     k1, k2 : principal curvatures, mm⁻¹, ``k1 >= k2``.
     method : str
         The estimator that made it, with its options, e.g. ``"jet(rings=3, degree=4)"``.
+    normals : ndarray, shape (n_vertices, 3), optional
+        Unit normals of the fitted surface at the vertices (for ``jet``: of the
+        fitted graph, more accurate than the mesh's area-weighted normals).
+    tensor : ndarray, shape (n_vertices, 3, 3), optional
+        The second fundamental form as a symmetric bilinear form on ℝ³, mm⁻¹:
+        for a unit tangent ``t`` the normal curvature is ``tᵀ S t``; ``S n = 0``.
+        Its trace is ``2 H`` and its non-zero eigenvalues are ``k1, k2``. Being
+        frame free, it can be averaged over a zone and read along any direction.
+        ``None`` for curvature loaded from files.
     """
 
     gaussian: np.ndarray
@@ -79,11 +88,60 @@ class CurvatureEstimate:
     k1: np.ndarray
     k2: np.ndarray
     method: str
+    normals: np.ndarray | None = None
+    tensor: np.ndarray | None = None
 
 
-def _from_gaussian_mean(k: np.ndarray, h: np.ndarray, method: str) -> CurvatureEstimate:
+def _from_gaussian_mean(k: np.ndarray, h: np.ndarray, method: str,
+                        normals: np.ndarray | None = None,
+                        tensor: np.ndarray | None = None) -> CurvatureEstimate:
     disc = np.sqrt(np.maximum(h * h - k, 0.0))
-    return CurvatureEstimate(k, h, h + disc, h - disc, method)
+    return CurvatureEstimate(k, h, h + disc, h - disc, method, normals, tensor)
+
+
+def _frame_tensor(e1: np.ndarray, e2: np.ndarray, b11: np.ndarray, b12: np.ndarray,
+                  b22: np.ndarray) -> np.ndarray:
+    """``b11 e1e1ᵀ + b12 (e1e2ᵀ + e2e1ᵀ) + b22 e2e2ᵀ``, shape (n, 3, 3), for orthonormal e1, e2."""
+    out = b11[:, None, None] * (e1[:, :, None] * e1[:, None, :])
+    out += b12[:, None, None] * (e1[:, :, None] * e2[:, None, :] + e2[:, :, None] * e1[:, None, :])
+    out += b22[:, None, None] * (e2[:, :, None] * e2[:, None, :])
+    return out
+
+
+def _graph_tensor(derivs: np.ndarray, normals: np.ndarray, e1: np.ndarray,
+                  e2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normal and second fundamental form of a fitted graph ``w(u, v)`` over a frame.
+
+    ``derivs`` (n, 5) holds ``w_u, w_v, w_uu, w_uv, w_vv`` at ``u = v = 0`` in the frame
+    ``(e1, e2, n)``. The graph's tangents are ``T_u = e1 + w_u n``, ``T_v = e2 + w_v n``,
+    its normal ``(n − w_u e1 − w_v e2) / √g``, ``g = 1 + w_u² + w_v²``, and its second
+    form in ``(u, v)`` is ``II = [[w_uu, w_uv], [w_uv, w_vv]] / √g``. On ℝ³ the form is
+    ``T I⁻¹ II I⁻¹ Tᵀ`` with ``T = [T_u T_v]`` and ``I = TᵀT`` (any tangent ``t``
+    has the coordinates ``I⁻¹ Tᵀ t``).
+
+    Returns
+    -------
+    unit_normals : ndarray, shape (n, 3)
+    tensor : ndarray, shape (n, 3, 3)
+    """
+    wu, wv, wuu, wuv, wvv = derivs.T
+    g = 1.0 + wu * wu + wv * wv
+    tu = e1 + wu[:, None] * normals
+    tv = e2 + wv[:, None] * normals
+    unit_n = (normals - wu[:, None] * e1 - wv[:, None] * e2) / np.sqrt(g)[:, None]
+    # I⁻¹ = [[1 + wv², −wu wv], [−wu wv, 1 + wu²]] / g
+    i11, i12, i22 = (1 + wv * wv) / g, -wu * wv / g, (1 + wu * wu) / g
+    sg = np.sqrt(g)
+    h11, h12, h22 = wuu / sg, wuv / sg, wvv / sg
+    # A = I⁻¹ II, then M = A I⁻¹ (symmetric), S = T M Tᵀ
+    a11 = i11 * h11 + i12 * h12
+    a12 = i11 * h12 + i12 * h22
+    a21 = i12 * h11 + i22 * h12
+    a22 = i12 * h12 + i22 * h22
+    m11 = a11 * i11 + a12 * i12
+    m12 = a11 * i12 + a12 * i22
+    m22 = a21 * i12 + a22 * i22
+    return unit_n, _frame_tensor(tu, tv, m11, m12, m22)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -258,7 +316,7 @@ def edge_curvature(vertices: np.ndarray, faces: np.ndarray) -> CurvatureEstimate
     b11, b12, b22 = coef.T
     k = b11 * b22 - b12**2
     h = 0.5 * (b11 + b22)
-    return _from_gaussian_mean(k, h, "edge")
+    return _from_gaussian_mean(k, h, "edge", normals, _frame_tensor(e1, e2, b11, b12, b22))
 
 
 #: Threads for the jet fits (one a core, at most four).
@@ -562,7 +620,11 @@ def jet_curvature(
     rings = int(rings)
     derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width, edges=edges)
     k, h = _graph_curvature(derivs)
-    return _from_gaussian_mean(k, h, f"jet(rings={rings}, degree={degree})")
+    # The frames the fits were made in (the same function of the mesh as in _fit_jets).
+    normals = vertex_normals(vertices, faces)
+    e1, e2 = _tangent_frames(normals, _first_neighbour_direction(vertices, faces, edges))
+    unit_n, tensor = _graph_tensor(derivs, normals, e1, e2)
+    return _from_gaussian_mean(k, h, f"jet(rings={rings}, degree={degree})", unit_n, tensor)
 
 
 def igl_curvature(vertices: np.ndarray, faces: np.ndarray, radius: int = 5) -> CurvatureEstimate:
@@ -582,9 +644,13 @@ def igl_curvature(vertices: np.ndarray, faces: np.ndarray, radius: int = 5) -> C
     normals = vertex_normals(vertices, faces)
     lap = igl.cotmatrix(vertices, faces) @ vertices
     sign = np.sign(np.einsum("ij,ij->i", lap, normals))
-    if np.median(sign * np.sign(h)) < 0:
+    flip = np.median(sign * np.sign(h)) < 0
+    if flip:
         h = -h
-    return _from_gaussian_mean(k, h, f"igl(radius={radius})")
+    s = -1.0 if flip else 1.0
+    tensor = s * (pv1[:, None, None] * (pd1[:, :, None] * pd1[:, None, :])
+                  + pv2[:, None, None] * (pd2[:, :, None] * pd2[:, None, :]))
+    return _from_gaussian_mean(k, h, f"igl(radius={radius})", normals, tensor)
 
 
 ESTIMATORS: dict[str, Callable[..., CurvatureEstimate]] = {

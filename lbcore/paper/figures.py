@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis import FIELDS, Settings, analyze, build_surface
+from ..analysis import PAPER_FIELDS as FIELDS
+from ..analysis import Settings, analyze, build_surface
 from ..curvature import estimate_curvature
 from ..eigen import slicing
 from ..model import PRESETS, CorneaParams, evaluate

@@ -1,0 +1,217 @@
+"""Zernike wavefront coefficient files: a list of coefficients made into a surface W(x, y).
+
+The format (plain text, UTF-8 or Latin-1, ``#`` starts a comment)::
+
+    # any comment
+    pupil_radius_mm: 3.0        required: the pupil radius the coefficients refer to, mm
+    units: um                   optional: um (default), nm or mm
+    index: j                    optional: j (OSA/ANSI single index) or nm; else by columns
+    j   c                       one term a line: OSA/ANSI j and the coefficient, or
+    n   m   c                   radial order n, azimuthal frequency m and the coefficient
+
+Header lines are ``key: value`` or ``key = value``. Columns may be separated by
+whitespace, commas or semicolons; a first line of column names (``j c``, ``n m c``)
+is skipped. Terms not listed are zero; a term listed twice is an error. The
+coefficients follow ANSI Z80.28 (see :data:`lbcore.zernike.CONVENTION`): unit RMS
+over the pupil, ``m > 0`` cosine, ``m < 0`` sine, ``θ`` from ``+x`` towards ``+y``.
+
+The surface is the wavefront over the pupil on the model's lattice
+(:func:`lbcore.mesh.disk_mesh`): vertices ``(x, y, W / 1000)`` in mm, and the fields
+``wavefront`` (µm) and ``elevation_exact`` (mm, the same W).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..mesh import disk_mesh
+from ..surface import Surface
+from ..zernike import j_to_nm, nm_to_j, wavefront
+
+__all__ = ["ZernikeFile", "parse", "read", "write", "EXTENSIONS"]
+
+#: File name endings this reader is meant for.
+EXTENSIONS = (".zer", ".zernike")
+
+_UNITS = {"um": 1.0, "µm": 1.0, "micron": 1.0, "microns": 1.0, "nm": 1e-3, "mm": 1e3}
+_SPLIT = re.compile(r"[\s,;]+")
+
+
+@dataclass(frozen=True)
+class ZernikeFile:
+    """The content of a coefficient file.
+
+    Attributes
+    ----------
+    coefficients : dict of int to float
+        ``{j: c_j}``, µm.
+    pupil_radius : float
+        mm.
+    """
+
+    coefficients: dict[int, float]
+    pupil_radius: float
+
+    def as_array(self) -> np.ndarray:
+        """Coefficients indexed by ``j``, zeros where not given, shape (max j + 1,)."""
+        c = np.zeros(max(self.coefficients) + 1 if self.coefficients else 1)
+        for j, value in self.coefficients.items():
+            c[j] = value
+        return c
+
+
+def _number(text: str, where: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{where}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{where}: {text!r} is not a finite number")
+    return value
+
+
+def _integer(text: str, where: str, what: str) -> int:
+    value = _number(text, where)
+    if not value.is_integer():
+        raise ValueError(f"{where}: {what} must be an integer, got {text!r}")
+    return int(value)
+
+
+def parse(text: str, name: str = "<text>") -> ZernikeFile:
+    """Parse the text of a coefficient file.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and line for a missing pupil radius, a bad number, an
+        invalid ``(n, m)`` or ``j``, a repeated term, or no terms at all.
+    """
+    header: dict[str, str] = {}
+    rows: list[tuple[int, list[str]]] = []
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        m = re.match(r"^([A-Za-z_][\w ]*?)\s*[:=]\s*(.*)$", line)
+        if m:
+            header[m.group(1).strip().lower().replace(" ", "_")] = m.group(2).strip()
+            continue
+        cells = [c for c in _SPLIT.split(line) if c]
+        if not rows and all(re.fullmatch(r"[A-Za-z_]\w*", c) for c in cells):
+            continue  # a line of column names
+        rows.append((lineno, cells))
+    where = f"{name}"
+    radius_text = header.get("pupil_radius_mm", header.get("pupil_radius"))
+    if radius_text is None:
+        raise ValueError(f"{where}: no 'pupil_radius_mm: R' line (the pupil radius in mm)")
+    radius = _number(radius_text, f"{where}: pupil_radius_mm")
+    if radius <= 0:
+        raise ValueError(f"{where}: the pupil radius must be > 0 mm, got {radius_text}")
+    unit_text = header.get("units", "um").lower()
+    if unit_text not in _UNITS:
+        raise ValueError(f"{where}: units must be um, nm or mm, got {unit_text!r}")
+    scale = _UNITS[unit_text]
+    index = header.get("index", "").lower()
+    if index not in ("", "j", "nm", "n,m", "n m"):
+        raise ValueError(f"{where}: index must be j or nm, got {index!r}")
+    if not rows:
+        raise ValueError(f"{where}: no coefficients (lines of 'j c' or 'n m c')")
+    coefficients: dict[int, float] = {}
+    for lineno, cells in rows:
+        at = f"{where}, line {lineno}"
+        want = 2 if index == "j" else 3 if index else len(cells)
+        if len(cells) != want or want not in (2, 3):
+            raise ValueError(f"{at}: expected 'j c' or 'n m c', got {len(cells)} columns")
+        if want == 2:
+            j = _integer(cells[0], at, "j")
+            if j < 0:
+                raise ValueError(f"{at}: j must be >= 0, got {j}")
+            j_to_nm(j)
+        else:
+            n = _integer(cells[0], at, "n")
+            m_ = _integer(cells[1], at, "m")
+            try:
+                j = nm_to_j(n, m_)
+            except ValueError as exc:
+                raise ValueError(f"{at}: {exc}") from None
+        if j in coefficients:
+            n, m_ = j_to_nm(j)
+            raise ValueError(f"{at}: term j={j} (n={n}, m={m_}) is listed twice")
+        coefficients[j] = _number(cells[-1], at) * scale
+    return ZernikeFile(coefficients, radius)
+
+
+def read(path: str | Path, grid: int = 80, **options: object) -> Surface:
+    """Read a coefficient file into the wavefront surface over its pupil.
+
+    Parameters
+    ----------
+    path : str or Path
+    grid : int
+        Lattice steps across the pupil radius (80 gives 20,081 vertices).
+    **options
+        Not used by this format; any given is an error.
+
+    Returns
+    -------
+    Surface
+        Vertices ``(x, y, W/1000)`` mm; fields ``wavefront`` (µm) and
+        ``elevation_exact`` (mm); ``xy`` the lattice.
+
+    Raises
+    ------
+    ValueError
+        For an unreadable file, bad content (naming the line) or unknown options.
+    """
+    if options:
+        raise ValueError(f"{path}: unknown option(s) for a Zernike file: {', '.join(options)}")
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"cannot read {path}: {exc.strerror or exc}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        text = data.decode("latin-1")
+    if "\x00" in text:
+        raise ValueError(f"{path}: not a text file")
+    content = parse(text, str(path))
+    xy, faces = disk_mesh(int(grid), content.pupil_radius)
+    w_um = wavefront(content.coefficients, xy[:, 0], xy[:, 1], content.pupil_radius)
+    vertices = np.column_stack([xy, w_um / 1000.0])
+    fields = {"wavefront": w_um, "elevation_exact": w_um / 1000.0}
+    return Surface(vertices, faces, fields, None, xy)
+
+
+def write(path: str | Path, coefficients: dict[int, float], pupil_radius: float,
+          comment: str = "", by: str = "j") -> None:
+    """Write a coefficient file (the format above), µm.
+
+    Parameters
+    ----------
+    path : str or Path
+    coefficients : dict of int to float
+        ``{j: c_j}``, µm.
+    pupil_radius : float
+        mm.
+    comment : str
+        Lines written as ``#`` comments at the top.
+    by : {"j", "nm"}
+        Write single indices or ``n m`` pairs.
+    """
+    if by not in ("j", "nm"):
+        raise ValueError(f"by must be 'j' or 'nm', got {by!r}")
+    lines = [f"# {c}" for c in comment.splitlines()]
+    lines += [f"pupil_radius_mm: {pupil_radius:.10g}", "units: um", f"index: {by}"]
+    lines.append("j c" if by == "j" else "n m c")
+    for j in sorted(coefficients):
+        n, m = j_to_nm(j)
+        head = f"{j}" if by == "j" else f"{n} {m}"
+        lines.append(f"{head} {coefficients[j]:.12g}")
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
