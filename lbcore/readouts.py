@@ -2,10 +2,12 @@
 
 Everything is read in the *apex frame* of a surface:
 
-- the **axis** ``a`` is the direction of the surface's vector area ``Σ_f A_f n_f``
-  (the area-weighted sum of its face normals, which depends on its rim only: for a
-  cap measured over a disc in the device's x–y plane it is the device's z axis),
-  oriented like the normals, i.e. towards the centre of curvature;
+- the **axis** ``a`` is the device's axis: the z axis of the surface's coordinates
+  (``axis="z"``, the default, as a topographer's keratometric axis), or, for a
+  surface placed anywhere (``axis="surface"``), the direction of its vector area
+  ``Σ_f A_f n_f`` (the area-weighted sum of its face normals, which depends on its
+  rim only, so it moves with the surface); either way oriented like the normals,
+  i.e. towards the centre of curvature;
 - the **apex** is the point where the surface's normal is parallel to ``a``: the
   stationary point of local quadric fits of the sag, iterated until it stops moving
   (so a 0.1 mm offset of the grid's origin from the apex does not enter);
@@ -65,6 +67,7 @@ __all__ = [
     "MAP_FIELDS",
     "ApexFrame",
     "ClinicalMaps",
+    "AXES",
     "apex_frame",
     "clinical_maps",
     "maps_for",
@@ -218,7 +221,11 @@ def _quadric_stationary(local: np.ndarray, centre: np.ndarray, radius: float
     return centre + step, float(sag)
 
 
-def apex_frame(vertices: np.ndarray, faces: np.ndarray) -> ApexFrame:
+#: Choices of the vertex normal axis.
+AXES = ("z", "surface")
+
+
+def apex_frame(vertices: np.ndarray, faces: np.ndarray, axis: str = "z") -> ApexFrame:
     """The vertex normal axis and the fitted apex of a cap-like surface.
 
     Parameters
@@ -226,6 +233,9 @@ def apex_frame(vertices: np.ndarray, faces: np.ndarray) -> ApexFrame:
     vertices : ndarray, shape (n, 3)
         mm.
     faces : ndarray, shape (n_faces, 3)
+    axis : {"z", "surface"}
+        The device's z axis, or the surface's own vector area (rigid-motion
+        invariant; it tilts with a cap decentred in its aperture).
 
     Returns
     -------
@@ -238,7 +248,7 @@ def apex_frame(vertices: np.ndarray, faces: np.ndarray) -> ApexFrame:
 
     Notes
     -----
-    The axis is the unit vector area. The apex: starting from the vertex of least
+    The apex: starting from the vertex of least
     sag, the stationary point of the quadric sag fitted within ``r`` of the current
     point, ``r = max(0.25 mm, 4 h̄)`` (``h̄`` the mean edge length), repeated until
     it moves less than 1e-8 mm. Where the sag has no minimum there (a pit), the apex
@@ -250,7 +260,13 @@ def apex_frame(vertices: np.ndarray, faces: np.ndarray) -> ApexFrame:
     norm = np.linalg.norm(vector_area)
     if not norm > 0:
         raise ValueError("the surface has no net orientation (zero vector area)")
-    axis = vector_area / norm
+    if axis == "z":
+        axis_v = np.array([0.0, 0.0, 1.0 if vector_area[2] >= 0 else -1.0])
+    elif axis == "surface":
+        axis_v = vector_area / norm
+    else:
+        raise ValueError(f"axis must be one of {', '.join(AXES)}, got {axis!r}")
+    axis = axis_v
     world_x = np.array([1.0, 0.0, 0.0])
     if abs(axis @ world_x) > 0.9:  # the axis lies near x: take y as the reference
         ey = _unit(np.array([0.0, 1.0, 0.0]) - axis[1] * axis)
@@ -320,6 +336,7 @@ def clinical_maps(
     curvature: CurvatureEstimate,
     bfs_zone_mm: float = BFS_ZONE_MM,
     bfs_radius_mm: float | None = None,
+    axis: str = "z",
 ) -> ClinicalMaps:
     """Axial and tangential power, BFS elevation and pachymetry of a surface.
 
@@ -333,6 +350,8 @@ def clinical_maps(
         Diameter of the zone the best-fit sphere is fitted over, mm (> 0).
     bfs_radius_mm : float, optional
         A fixed sphere radius, mm; by default the radius floats.
+    axis : {"z", "surface"}
+        The vertex normal axis: see :func:`apex_frame`.
 
     Returns
     -------
@@ -349,7 +368,7 @@ def clinical_maps(
         log.info("curvature %s has no tensor: estimating it with the jet", curvature.method)
         curvature = jet_curvature(surface.vertices, surface.faces)
     v, f = surface.vertices, surface.faces
-    frame = apex_frame(v, f)
+    frame = apex_frame(v, f, axis)
     local = frame.local(v)
     areas = vertex_areas(v, f)
     normals = _normals_of(surface, curvature)
@@ -484,6 +503,36 @@ def _at(values: np.ndarray, corners: np.ndarray, weights: np.ndarray) -> np.ndar
     return np.einsum("mj,mj->m", weights, np.asarray(values, dtype=float)[corners])
 
 
+def _thinnest(local: np.ndarray, faces: np.ndarray, values: np.ndarray
+              ) -> tuple[np.ndarray, float]:
+    """Minimum of a field between the vertices: a quadric fitted around the lowest vertex.
+
+    The fit takes the vertices within 2.5 mean edge lengths of the lowest one; its
+    minimum is used when it is a minimum, lies within that disc and below the lowest
+    vertex's value (else the lowest vertex itself).
+    """
+    j = int(np.argmin(values))
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+    hbar = float(np.linalg.norm(local[edges[:, 1], :2] - local[edges[:, 0], :2], axis=1).mean())
+    radius = 2.5 * hbar
+    d = local[:, :2] - local[j, :2]
+    near = np.einsum("ij,ij->i", d, d) <= radius * radius
+    best = (local[j, :2].copy(), float(values[j]))
+    if near.sum() < 8:
+        return best
+    x, y = d[near, 0], d[near, 1]
+    a = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
+    c, *_ = np.linalg.lstsq(a, values[near], rcond=None)
+    hess = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
+    if np.linalg.det(hess) <= 0 or hess[0, 0] <= 0:
+        return best
+    step = np.linalg.solve(hess, -c[1:3])
+    low = float(c[0] + c[1:3] @ step + 0.5 * step @ hess @ step)
+    if np.hypot(*step) > radius or low > best[1]:
+        return best
+    return local[j, :2] + step, low
+
+
 def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -591,10 +640,10 @@ def readouts(
         notes["frame"] = "no cap near the lowest point: the apex is the lowest vertex"
     if maps.pachymetry is not None:
         pachy_map = maps.pachymetry
-        j = int(np.argmin(pachy_map))
         apex_um = _at(pachy_map, corners[:1], weights[:1])[0]
-        pachymetry = {"apex_um": _finite(apex_um), "min_um": float(pachy_map[j]),
-                      "min_x_mm": float(local[j, 0]), "min_y_mm": float(local[j, 1])}
+        at, low = _thinnest(local, faces, pachy_map)
+        pachymetry = {"apex_um": _finite(apex_um), "min_um": low,
+                      "min_x_mm": float(at[0]), "min_y_mm": float(at[1])}
         if pachymetry["apex_um"] is None:
             notes["pachymetry.apex_um"] = "the apex lies outside the mesh's projection"
     else:

@@ -1,0 +1,104 @@
+"""``lbcore readouts``: the clinical readouts of one surface (Sim-K, Kmax, BFS, pachymetry…)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from ..analysis import build_surface
+from ..curvature import ESTIMATORS, estimate_curvature
+from ..eigen import DEFAULT_SOLVER
+from ..readouts import BFS_ZONE_MM, KMAX_ZONE_MM, SIM_K_ZONE_MM, clinical_maps, readouts
+from .options import add_surface_options, curvature_option, number, settings_from_args
+
+__all__ = ["register", "strict_json"]
+
+
+def strict_json(value: object) -> object:
+    """``value`` with every non-finite float turned to ``None`` (strict JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    return value
+
+
+def add_curvature_options(p: argparse.ArgumentParser) -> None:
+    """The curvature estimator and its options (no eigenpairs needed)."""
+    p.add_argument("--curvature", default="jet", choices=sorted(ESTIMATORS),
+                   help="curvature estimator (default jet)")
+    p.add_argument("--curvature-option", dest="curv_opts", action="append", default=[],
+                   type=curvature_option, metavar="NAME=VALUE",
+                   help="estimator option, e.g. rings=4 (jet)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``readouts`` to the command line."""
+    r = sub.add_parser(
+        "readouts", help="clinical readouts: Sim-K, Kmax, BFS, pachymetry, I-S, Q",
+        description="Keratometric readouts of one surface (n = 1.3375, P = 337.5/R). "
+                    "Positions in mm in the apex frame (origin at the fitted apex, x and y "
+                    "along the surface's own x and y); angles 0-180 degrees from +x towards "
+                    "+y (TABO with +x to the examiner's right, +y superior).")
+    add_surface_options(r)
+    add_curvature_options(r)
+    r.add_argument("--bfs-zone", type=number, default=BFS_ZONE_MM, metavar="MM",
+                   help=f"diameter of the best-fit-sphere zone, mm (default {BFS_ZONE_MM:g})")
+    r.add_argument("--bfs-radius", type=number, metavar="MM",
+                   help="fixed BFS radius, mm (default: float)")
+    r.add_argument("--sim-k-zone", type=number, default=SIM_K_ZONE_MM, metavar="MM",
+                   help=f"Sim-K zone diameter, mm (default {SIM_K_ZONE_MM:g})")
+    r.add_argument("--kmax-zone", type=number, default=KMAX_ZONE_MM, metavar="MM",
+                   help=f"Kmax search zone diameter, mm (default {KMAX_ZONE_MM:g})")
+    r.add_argument("--json", action="store_true", help="print one JSON object to stdout")
+    r.set_defaults(run=_readouts, k=1, boundary="neumann", solver=DEFAULT_SOLVER)
+
+
+def _fmt(value: float | None, digits: int = 2) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
+def _readouts(args: argparse.Namespace) -> int:
+    settings = settings_from_args(args)
+    for name in ("bfs_zone", "sim_k_zone", "kmax_zone"):
+        if getattr(args, name) <= 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0 mm")
+    if args.bfs_radius is not None and args.bfs_radius <= 0:
+        raise ValueError("--bfs-radius must be > 0 mm")
+    surf = build_surface(settings)
+    curv = estimate_curvature(surf.vertices, surf.faces, settings.curvature,
+                              **dict(settings.curvature_options))
+    maps = clinical_maps(surf, curv, args.bfs_zone, args.bfs_radius)
+    out = readouts(surf, curv, maps, args.sim_k_zone, args.kmax_zone, args.bfs_zone,
+                   args.bfs_radius)
+    out = {"n_vertices": surf.n_vertices, "curvature_method": curv.method, **out}
+    if args.json:
+        json.dump(strict_json(out), sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+        return 0
+    sk, km, bfs, pa = out["sim_k"], out["kmax"], out["bfs"], out["pachymetry"]
+    lines = [
+        f"{surf.n_vertices} vertices, curvature {curv.method}; apex frame, mm; "
+        "angles from +x towards +y",
+        f"Sim-K ({sk['zone_mm']:g} mm): flat {_fmt(sk['flat_d'])} D @ {_fmt(sk['axis_deg'], 1)}°,"
+        f" steep {_fmt(sk['steep_d'])} D, astigmatism {_fmt(sk['astig_d'])} D",
+        f"Kmax ({km['zone_mm']:g} mm): {_fmt(km['d'])} D at x {_fmt(km['x_mm'])}, "
+        f"y {_fmt(km['y_mm'])} mm",
+        f"central axial power: {_fmt(out['central_axial_d'])} D",
+        f"BFS ({bfs['zone_mm']:g} mm, {'fixed' if bfs['fixed'] else 'float'}): radius "
+        f"{_fmt(bfs['radius_mm'], 4)} mm, RMS elevation {_fmt(bfs['rms_um'])} µm",
+        f"I-S (3 mm): {_fmt(out['i_s_d'])} D;  Q (conic over {bfs['zone_mm']:g} mm): "
+        f"{_fmt(out['q'], 3)}",
+    ]
+    if pa is not None:
+        lines.append(f"pachymetry: apex {_fmt(pa['apex_um'], 1)} µm, thinnest "
+                     f"{_fmt(pa['min_um'], 1)} µm at x {_fmt(pa['min_x_mm'])}, "
+                     f"y {_fmt(pa['min_y_mm'])} mm")
+    for key, why in out["notes"].items():
+        lines.append(f"note ({key}): {why}")
+    print("\n".join(lines))
+    return 0
