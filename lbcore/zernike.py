@@ -165,7 +165,7 @@ def zernike_basis(x: np.ndarray, y: np.ndarray, n_modes: int, pupil_radius: floa
     rho = np.hypot(dx, dy)
     theta = np.arctan2(dy, dx)
     n_max = j_to_nm(int(n_modes) - 1)[0]
-    out = np.empty((len(rho), int(n_modes)))
+    out = np.empty((int(n_modes), len(rho)))  # a row a term: contiguous writes
     # cos(qθ), sin(qθ) by the angle-addition recurrence
     cos1, sin1 = np.cos(theta), np.sin(theta)
     cq, sq = np.ones_like(theta), np.zeros_like(theta)
@@ -177,8 +177,12 @@ def zernike_basis(x: np.ndarray, y: np.ndarray, n_modes: int, pupil_radius: floa
             for m, ang in ((q, cq), (-q, sq)) if q else ((0, None),):
                 j = nm_to_j(p, m)
                 if j < n_modes:
-                    out[:, j] = _norm(p, m) * (r if ang is None else r * ang)
-    return out
+                    if ang is None:
+                        np.multiply(r, _norm(p, m), out=out[j])
+                    else:
+                        np.multiply(r, ang, out=out[j])
+                        out[j] *= _norm(p, m)
+    return out.T
 
 
 class ZernikeFit:

@@ -77,8 +77,11 @@ def plot(cmp: BasisComparison, path: str) -> None:
     import matplotlib.pyplot as plt
 
     names = list(cmp.zernike)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.0 * len(names), 3.6), squeeze=False)
-    for ax, t in zip(axes[0], names, strict=True):
+    cols = 3
+    rows = -(-(len(names) + 1) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    flat = axes.ravel()
+    for ax, t in zip(flat, names, strict=False):
         n = cmp.counts
         ax.semilogy(n, cmp.zernike[t], color="tab:blue", label="Zernike")
         ax.semilogy(n, cmp.lb[t], color="tab:red", label="LB")
@@ -88,7 +91,10 @@ def plot(cmp: BasisComparison, path: str) -> None:
         ax.set_xlabel("coefficients n")
         ax.set_ylabel(f"RMS error [{TARGETS[t]}]")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].legend(fontsize=8)
+    handles, labels = flat[0].get_legend_handles_labels()
+    for ax in flat[len(names):]:
+        ax.axis("off")
+    flat[len(names)].legend(handles, labels, loc="center", fontsize=10)
     rim = f"rim {cmp.rim[0]:g}-{cmp.rim[1]:g} mm"
     fig.suptitle(f"Reconstruction error: Zernike (pupil {cmp.pupil_radius:g} mm) vs LB; {rim}",
                  fontsize=10)
