@@ -36,7 +36,8 @@ def main() -> None:
     ap.add_argument("--densities", default="20081")
     ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
-    print("| vertices | curvature s | maps s | readouts s | maps + readouts s | ratio to curvature |")
+    print("| vertices | curvature s | maps s | readouts s | maps + readouts s "
+          "| ratio to curvature |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: |")
     for dens in (int(d) for d in args.densities.split(",")):
         surf = build_surface(Settings(grid=grid_for_density(dens)))

@@ -6,12 +6,55 @@ free, the algebraic fit refined geometrically) or with a fixed radius.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
 
-__all__ = ["SphereFit", "fit_sphere"]
+__all__ = ["SphereFit", "fit_sphere", "gauss_newton"]
+
+
+def gauss_newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.ndarray,
+                 max_iter: int = 50, rtol: float = 1e-13) -> np.ndarray | None:
+    """Gauss–Newton on a small-residual least-squares problem; ``None`` if it stalls.
+
+    Parameters
+    ----------
+    fun : callable
+        ``x -> (residuals (m,), jacobian (m, p))``.
+    x0 : ndarray, shape (p,)
+        Start (close to the solution: an algebraic fit).
+    max_iter : int
+    rtol : float
+        Stop when every step is below ``rtol × (1 + |x|)``.
+
+    Returns
+    -------
+    ndarray, shape (p,) or None
+        The minimiser, or ``None`` when a step does not lower the cost (the caller
+        then falls back to a damped method).
+    """
+    x = np.asarray(x0, dtype=float).copy()
+    r, j = fun(x)
+    cost = float(np.einsum("i,i->", r, r))
+    for _ in range(max_iter):
+        # Normal equations with the columns scaled to unit length, summed by einsum:
+        # a threaded BLAS spins on these thin products when the cores are busy.
+        scale = np.sqrt(np.einsum("ij,ij->j", j, j))
+        scale[scale == 0] = 1.0
+        js = j / scale
+        step = np.linalg.solve(np.einsum("ij,ik->jk", js, js), -np.einsum("ij,i->j", js, r))
+        step /= scale
+        x_new = x + step
+        r_new, j_new = fun(x_new)
+        cost_new = float(np.einsum("i,i->", r_new, r_new))
+        if not np.isfinite(cost_new) or cost_new > cost * (1 + 1e-12) + 1e-300:
+            return None
+        x, r, j, cost = x_new, r_new, j_new, cost_new
+        if np.all(np.abs(step) <= rtol * (1.0 + np.abs(x))):
+            return x
+    return None
 
 
 @dataclass(frozen=True)
@@ -111,9 +154,11 @@ def fit_sphere(points: np.ndarray, radius: float | None = None,
             d = q - c
             return -d / np.linalg.norm(d, axis=1)[:, None] * sw[:, None]
 
-        fit = least_squares(res, c0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15,
-                            gtol=1e-15)
-        centre, r = fit.x, float(radius)
+        x = gauss_newton(lambda c: (res(c), jac(c)), c0)
+        if x is None:
+            x = least_squares(res, c0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15,
+                              gtol=1e-15).x
+        centre, r = x, float(radius)
     else:
         def res(x: np.ndarray) -> np.ndarray:
             return (np.linalg.norm(q - x[:3], axis=1) - x[3]) * sw
@@ -125,9 +170,11 @@ def fit_sphere(points: np.ndarray, radius: float | None = None,
             out[:, 3] = -1.0
             return out * sw[:, None]
 
-        fit = least_squares(res, np.r_[c0, r0], jac=jac, method="lm", xtol=1e-15,
-                            ftol=1e-15, gtol=1e-15)
-        centre, r = fit.x[:3], float(abs(fit.x[3]))
+        x = gauss_newton(lambda x: (res(x), jac(x)), np.r_[c0, r0])
+        if x is None:
+            x = least_squares(res, np.r_[c0, r0], jac=jac, method="lm", xtol=1e-15,
+                              ftol=1e-15, gtol=1e-15).x
+        centre, r = x[:3], float(abs(x[3]))
     d = np.linalg.norm(q - centre, axis=1) - r
     rms = float(np.sqrt(np.sum(w * d * d) / w.sum()))
     facing = 1.0 if np.average(q[:, 2], weights=w) >= centre[2] else -1.0

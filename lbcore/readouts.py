@@ -58,7 +58,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .curvature import CurvatureEstimate, jet_curvature
-from .fit import SphereFit, fit_sphere
+from .fit import SphereFit, fit_sphere, gauss_newton
 from .surface import Surface
 
 __all__ = [
@@ -131,7 +131,9 @@ class ApexFrame:
 
     def local(self, points: np.ndarray) -> np.ndarray:
         """Points in the apex frame ``(x', y', sag)``, shape (n, 3), mm."""
-        return (np.asarray(points, dtype=float) - self.apex) @ self.rotation.T
+        # einsum, not BLAS: a threaded BLAS spins on small products when cores are busy
+        return np.einsum("ij,kj->ik", np.asarray(points, dtype=float) - self.apex,
+                         self.rotation)
 
 
 @dataclass(frozen=True)
@@ -382,7 +384,7 @@ def clinical_maps(
     k_tu = np.einsum("ni,ni->n", u, st)
     k_uu = np.einsum("ni,ni->n", u, su)
     n_rho = np.einsum("ij,ij->i", normals, e_rho)
-    n_axis = normals @ frame.axis
+    n_axis = np.einsum("ij,j->i", normals, frame.axis)
     near = rho < 0.5 * hbar
     with np.errstate(invalid="ignore", divide="ignore"):
         k_ax = -n_rho / (np.hypot(n_rho, n_axis) * rho)
@@ -404,54 +406,6 @@ def clinical_maps(
     return ClinicalMaps(frame, local, areas, DIOPTRES_PER_CURVATURE * k_ax,
                         DIOPTRES_PER_CURVATURE * k_tt, planar, bfs, float(bfs_zone_mm),
                         elevation, pachy)
-
-
-def locate(local: np.ndarray, faces: np.ndarray, points: np.ndarray
-           ) -> tuple[np.ndarray, np.ndarray]:
-    """Triangles and barycentric weights of points of the x'–y' plane.
-
-    Parameters
-    ----------
-    local : ndarray, shape (n, 3) or (n, 2)
-        Vertex positions; only x', y' are used.
-    faces : ndarray, shape (n_faces, 3)
-    points : ndarray, shape (m, 2)
-        mm.
-
-    Returns
-    -------
-    corners : ndarray, shape (m, 3), int64
-        The vertices of the triangle holding each point (row of −1 outside the mesh).
-    weights : ndarray, shape (m, 3)
-        Barycentric weights (NaN outside the mesh).
-
-    Notes
-    -----
-    The triangles tried for each point are the 16 whose centroids are nearest
-    to it (a k-d tree), enough on any mesh without slivers.
-    """
-    from scipy.spatial import cKDTree
-
-    q = np.atleast_2d(np.asarray(points, dtype=float))
-    p = local[:, :2][faces]  # (f, 3, 2)
-    tree = cKDTree((p[:, 0] + p[:, 1] + p[:, 2]) / 3.0)
-    _, cand = tree.query(q, k=min(16, len(faces)))
-    cand = cand.reshape(len(q), -1)
-    a, b, c = p[cand, 0], p[cand, 1], p[cand, 2]  # (m, k, 2)
-    v0, v1, w = b - a, c - a, q[:, None, :] - a
-    det = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        l1 = (w[..., 0] * v1[..., 1] - w[..., 1] * v1[..., 0]) / det
-        l2 = (v0[..., 0] * w[..., 1] - v0[..., 1] * w[..., 0]) / det
-    l0 = 1.0 - l1 - l2
-    inside = (l0 >= -1e-12) & (l1 >= -1e-12) & (l2 >= -1e-12)
-    first = np.argmax(inside, axis=1)
-    rows = np.arange(len(q))
-    found = inside[rows, first]
-    corners = np.where(found[:, None], faces[cand[rows, first]], -1)
-    weights = np.column_stack([l0[rows, first], l1[rows, first], l2[rows, first]])
-    weights[~found] = np.nan
-    return corners, weights
 
 
 _CACHE: list[tuple[Surface, CurvatureEstimate, ClinicalMaps]] = []
@@ -477,6 +431,56 @@ def maps_for(surface: Surface, curvature: CurvatureEstimate) -> ClinicalMaps:
     return maps
 
 
+def locate(local: np.ndarray, faces: np.ndarray, points: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles and barycentric weights of points of the x'–y' plane.
+
+    Parameters
+    ----------
+    local : ndarray, shape (n, 3) or (n, 2)
+        Vertex positions; only x', y' are used.
+    faces : ndarray, shape (n_faces, 3)
+    points : ndarray, shape (m, 2)
+        mm.
+
+    Returns
+    -------
+    corners : ndarray, shape (m, 3), int64
+        The vertices of the triangle holding each point (row of −1 outside the mesh).
+    weights : ndarray, shape (m, 3)
+        Barycentric weights (NaN outside the mesh).
+
+    Notes
+    -----
+    The triangles tried for each point are those with a corner within the widest
+    triangle's extent of it.
+    """
+    q = np.atleast_2d(np.asarray(points, dtype=float))
+    xy = np.ascontiguousarray(local[:, :2])
+    p = xy[faces]  # (f, 3, 2)
+    reach = float(np.abs(p - p[:, [1, 2, 0]]).max())  # no triangle is wider than this
+    corners = np.full((len(q), 3), -1, dtype=np.int64)
+    weights = np.full((len(q), 3), np.nan)
+    for i, point in enumerate(q):
+        near_v = (np.abs(xy[:, 0] - point[0]) <= reach) & (np.abs(xy[:, 1] - point[1]) <= reach)
+        cand = np.flatnonzero(near_v[faces].any(axis=1))
+        if cand.size == 0:
+            continue
+        a, b, c = p[cand, 0], p[cand, 1], p[cand, 2]
+        v0, v1, w = b - a, c - a, point - a
+        det = v0[:, 0] * v1[:, 1] - v0[:, 1] * v1[:, 0]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            l1 = (w[:, 0] * v1[:, 1] - w[:, 1] * v1[:, 0]) / det
+            l2 = (v0[:, 0] * w[:, 1] - v0[:, 1] * w[:, 0]) / det
+        l0 = 1.0 - l1 - l2
+        inside = np.flatnonzero((l0 >= -1e-12) & (l1 >= -1e-12) & (l2 >= -1e-12))
+        if inside.size:
+            k = inside[0]
+            corners[i] = faces[cand[k]]
+            weights[i] = (l0[k], l1[k], l2[k])
+    return corners, weights
+
+
 def interpolate(local: np.ndarray, faces: np.ndarray, values: np.ndarray,
                 points: np.ndarray) -> np.ndarray:
     """Linear (barycentric) interpolation of a field at points of the x'–y' plane.
@@ -500,6 +504,7 @@ def interpolate(local: np.ndarray, faces: np.ndarray, values: np.ndarray,
 
 
 def _at(values: np.ndarray, corners: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The field at located points (NaN outside the mesh), shape (m,)."""
     return np.einsum("mj,mj->m", weights, np.asarray(values, dtype=float)[corners])
 
 
@@ -557,10 +562,12 @@ def _conic_fit(local: np.ndarray, weights: np.ndarray, r0: float) -> tuple[float
         out[:, 2] = rho2 * rho2 / (2.0 * root * den)
         return out * sw[:, None]
 
-    fit = least_squares(res, np.array([0.0, r0, 0.0]), jac=jac, method="lm", xtol=1e-14,
-                        ftol=1e-14)
-    _, r, q = fit.x
-    return float(r), float(q), float(np.sqrt(np.sum(fit.fun**2)))
+    x0 = np.array([0.0, r0, 0.0])
+    x = gauss_newton(lambda x: (res(x), jac(x)), x0)
+    if x is None:
+        x = least_squares(res, x0, jac=jac, method="lm", xtol=1e-14, ftol=1e-14).x
+    _, r, q = x
+    return float(r), float(q), float(np.sqrt(np.sum(res(x) ** 2)))
 
 
 def readouts(

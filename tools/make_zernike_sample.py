@@ -31,6 +31,7 @@ PUPIL_RADIUS_MM = 3.0
 
 
 def main() -> None:
+    """Write the sample and print its path."""
     out = Path(__file__).resolve().parents[1] / "resources" / "samples" / "wavefront.zer"
     coefficients = {nm_to_j(n, m): c for (n, m), c in TERMS.items()}
     write(out, coefficients, PUPIL_RADIUS_MM,

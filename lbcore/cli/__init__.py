@@ -2,7 +2,8 @@
 
 One module per family of commands, each adding its sub-parsers in ``register``:
 :mod:`.analyze` (``analyze``, ``distance``), :mod:`.readouts` (``readouts``),
-:mod:`.compare` (``compare-bases``) and :mod:`.paper` (``figure``, ``curvature-table``); :mod:`.options` holds what they share. Bad input exits with
+:mod:`.compare` (``compare-bases``) and :mod:`.paper` (``figure``,
+``curvature-table``); :mod:`.options` holds what they share. Bad input exits with
 status 2 and one line on stderr; never a traceback.
 """
 
