@@ -96,6 +96,8 @@ MAP_FIELDS: dict[str, str] = {
 BFS_ZONE_MM = 8.0
 SIM_K_ZONE_MM = 3.0
 KMAX_ZONE_MM = 8.0
+#: Below this astigmatism (D) Sim-K's axis is reported as undefined.
+AXIS_MIN_ASTIG_D = 1e-3
 #: Radius of the I−S points, mm, and their angles, degrees (superior; inferior = +180°).
 I_S_RADIUS_MM = 3.0
 I_S_ANGLES_DEG = (30.0, 60.0, 90.0, 120.0, 150.0)
@@ -516,7 +518,8 @@ def _thinnest(local: np.ndarray, faces: np.ndarray, values: np.ndarray
     minimum is used when it is a minimum, lies within that disc and below the lowest
     vertex's value (else the lowest vertex itself).
     """
-    j = int(np.argmin(values))
+    rho = np.hypot(local[:, 0], local[:, 1])
+    j = int(np.lexsort((rho, values))[0])  # of equal values, the one nearest the apex
     edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
     hbar = float(np.linalg.norm(local[edges[:, 1], :2] - local[edges[:, 0], :2], axis=1).mean())
     radius = 2.5 * hbar
@@ -618,7 +621,11 @@ def readouts(
         mean_t = np.einsum("n,nij->ij", areas[zone], maps.planar_tensor[zone]) / areas[zone].sum()
         evals, evecs = np.linalg.eigh(mean_t)
         flat, steep = DIOPTRES_PER_CURVATURE * evals
-        axis_deg = math.degrees(math.atan2(evecs[1, 0], evecs[0, 0])) % 180.0
+        axis_deg: float | None = math.degrees(math.atan2(evecs[1, 0], evecs[0, 0])) % 180.0
+        if steep - flat < AXIS_MIN_ASTIG_D:
+            axis_deg = None
+            notes["sim_k.axis_deg"] = (f"astigmatism below {AXIS_MIN_ASTIG_D:g} D: "
+                                       "the flat meridian is undefined")
         sim_k = {"flat_d": float(flat), "steep_d": float(steep), "axis_deg": axis_deg,
                  "astig_d": float(steep - flat), "zone_mm": float(sim_k_zone_mm)}
     else:

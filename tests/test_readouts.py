@@ -69,6 +69,8 @@ def test_sphere_bfs_is_the_sphere(sphere_maps):
     assert r["bfs"]["rms_um"] < 0.1 and r["bfs"]["zone_mm"] == 8.0
     assert r["sim_k"]["flat_d"] == pytest.approx(337.5 / 7.8, abs=0.02)
     assert r["sim_k"]["astig_d"] == pytest.approx(0.0, abs=0.02)
+    assert r["sim_k"]["axis_deg"] is None and "undefined" in r["notes"]["sim_k.axis_deg"]
+    assert abs(r["pachymetry"]["min_x_mm"]) < 1e-12 and abs(r["pachymetry"]["min_y_mm"]) < 1e-12
     assert r["q"] == pytest.approx(0.0, abs=1e-3)
     assert r["i_s_d"] == pytest.approx(0.0, abs=0.02)
     assert r["pachymetry"]["apex_um"] == pytest.approx(550.0, abs=1e-9)
