@@ -96,6 +96,11 @@ MAP_FIELDS: dict[str, str] = {
 BFS_ZONE_MM = 8.0
 SIM_K_ZONE_MM = 3.0
 KMAX_ZONE_MM = 8.0
+#: Within this distance of the axis (mm; at least two mean edges) the axial map is the
+#: apex's meridional curvature from the core's mean tensor (see :func:`clinical_maps`).
+AXIAL_CORE_MM = 0.25
+#: Diameter of the disc Kmax averages the axial map over, mm.
+KMAX_DISC_MM = 0.5
 #: Below this astigmatism (D) Sim-K's axis is reported as undefined.
 AXIS_MIN_ASTIG_D = 1e-3
 #: Radius of the I−S points, mm, and their angles, degrees (superior; inferior = +180°).
@@ -387,16 +392,26 @@ def clinical_maps(
     k_uu = np.einsum("ni,ni->n", u, su)
     n_rho = np.einsum("ij,ij->i", normals, e_rho)
     n_axis = np.einsum("ij,j->i", normals, frame.axis)
-    near = rho < 0.5 * hbar
     with np.errstate(invalid="ignore", divide="ignore"):
         k_ax = -n_rho / (np.hypot(n_rho, n_axis) * rho)
-    k_ax = np.where(near, k_tt, k_ax)
     # The meridional-frame tensor laid into the plane at the azimuth θ.
     c, s = np.cos(theta), np.sin(theta)
     planar = np.empty((len(v), 2, 2))
     planar[:, 0, 0] = c * c * k_tt - 2 * c * s * k_tu + s * s * k_uu
     planar[:, 1, 1] = s * s * k_tt + 2 * c * s * k_tu + c * c * k_uu
     planar[:, 0, 1] = planar[:, 1, 0] = c * s * (k_tt - k_uu) + (c * c - s * s) * k_tu
+    # Near the axis sin φ / ρ divides the normal's noise by a small ρ; its limit there is
+    # the apex's normal curvature along the meridian, read from the planar tensor averaged
+    # over the core (noise averages out of a linear mean). What the mean leaves out: the
+    # O(κ³ρ²) gap between axial and meridional curvature (< 0.05 D at ρ = 0.25 mm on a
+    # cornea) and the change of curvature across the core (0.3 D on a 20 µm cone of σ = 1 mm).
+    core = rho < max(AXIAL_CORE_MM, 2.0 * hbar)
+    if core.sum() >= 3:
+        t0 = np.einsum("n,nij->ij", areas[core], planar[core]) / areas[core].sum()
+        cc, ss = c[core], s[core]
+        k_ax[core] = cc * cc * t0[0, 0] + 2 * cc * ss * t0[0, 1] + ss * ss * t0[1, 1]
+    else:
+        k_ax = np.where(rho < 0.5 * hbar, k_tt, k_ax)
     zone = rho <= 0.5 * bfs_zone_mm
     if zone.sum() < 4:
         raise ValueError(f"the {bfs_zone_mm:g} mm BFS zone holds {int(zone.sum())} vertices; "
@@ -541,6 +556,28 @@ def _thinnest(local: np.ndarray, faces: np.ndarray, values: np.ndarray
     return local[j, :2] + step, low
 
 
+def _smoothed_max(local: np.ndarray, areas: np.ndarray, values: np.ndarray,
+                  among: np.ndarray, radius: float, candidates: int = 256
+                  ) -> tuple[float, int]:
+    """Largest disc mean of a field, and the vertex it is centred on.
+
+    The area-weighted mean of ``values`` over the vertices within ``radius`` (x′–y′) of
+    a vertex, maximised over ``among``; tried at the ``candidates`` highest vertices
+    (a disc mean is at most its disc's largest value, so the maximum is near them).
+    """
+    from scipy.spatial import cKDTree
+
+    order = among[np.argsort(values[among])[::-1][:candidates]]
+    tree = cKDTree(local[:, :2])
+    best, at = -np.inf, int(order[0])
+    for i, nbrs in zip(order, tree.query_ball_point(local[order, :2], radius), strict=True):
+        nb = np.asarray(nbrs)
+        mean = float(np.sum(areas[nb] * values[nb]) / np.sum(areas[nb]))
+        if mean > best:
+            best, at = mean, int(i)
+    return best, at
+
+
 def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -635,11 +672,13 @@ def readouts(
 
     kz = rho <= 0.5 * kmax_zone_mm
     if kz.any():
-        idx = np.flatnonzero(kz)[np.argmax(maps.axial_power[kz])]
-        kmax = {"d": float(maps.axial_power[idx]), "x_mm": float(local[idx, 0]),
-                "y_mm": float(local[idx, 1]), "zone_mm": float(kmax_zone_mm)}
+        value, idx = _smoothed_max(local, areas, maps.axial_power, np.flatnonzero(kz),
+                                   0.5 * KMAX_DISC_MM)
+        kmax = {"d": value, "x_mm": float(local[idx, 0]), "y_mm": float(local[idx, 1]),
+                "zone_mm": float(kmax_zone_mm), "disc_mm": KMAX_DISC_MM}
     else:
-        kmax = {"d": None, "x_mm": None, "y_mm": None, "zone_mm": float(kmax_zone_mm)}
+        kmax = {"d": None, "x_mm": None, "y_mm": None, "zone_mm": float(kmax_zone_mm),
+                "disc_mm": KMAX_DISC_MM}
         notes["kmax"] = f"no vertex within the {kmax_zone_mm:g} mm zone"
 
     bzone = rho <= 0.5 * maps.bfs_zone_mm

@@ -162,8 +162,11 @@ def test_protruding_cone_steepens_and_the_papers_bump_flattens():
     for name in ("axial_power", "tangential_power"):
         assert np.all(getattr(cone[2], name)[zone] > getattr(base[2], name)[zone])
         assert np.all(getattr(pit[2], name)[zone] < getattr(base[2], name)[zone])
-    # the exact value at the apex: 337.5 (1/R + h0/σ²) for the cone
-    assert centre[2] == pytest.approx(337.5 * (1 / 7.79 + 0.02), abs=0.3)
+    # the exact value at the apex is 337.5 (1/R + h0/σ²) for the cone; the axial map's core
+    # (ρ < 0.28 mm here) is the tensor's mean there, which the cone's falling curvature
+    # lowers by 337.5 · h0/σ² · 3ρ²/(4σ²)·… ≈ 0.35 D, no more
+    exact = 337.5 * (1 / 7.79 + 0.02)
+    assert exact - 0.5 < centre[2] < exact
 
 
 def test_test_a_bump_reads_as_a_pit_and_its_protruding_form_as_a_cone():
@@ -206,7 +209,7 @@ def test_readouts_cli_json_is_strict(capsys):
     out = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-strict JSON {c}"))
     for key in ("flat_d", "steep_d", "axis_deg", "astig_d", "zone_mm"):
         assert key in out["sim_k"]
-    assert set(out["kmax"]) >= {"d", "x_mm", "y_mm"}
+    assert set(out["kmax"]) >= {"d", "x_mm", "y_mm", "disc_mm"}
     assert set(out["bfs"]) >= {"radius_mm", "zone_mm", "rms_um"}
     assert set(out["pachymetry"]) == {"apex_um", "min_um", "min_x_mm", "min_y_mm"}
     assert out["pachymetry"]["min_um"] == pytest.approx(300.0, abs=1.0)
@@ -234,3 +237,18 @@ def test_thinnest_point_lies_between_the_vertices():
     assert p["min_um"] == pytest.approx(500.0, abs=1e-9)
     assert p["min_x_mm"] == pytest.approx(0.61, abs=1e-9)
     assert p["min_y_mm"] == pytest.approx(-0.37, abs=1e-9)
+
+
+def test_kmax_is_not_pulled_up_by_noise():
+    """A disc mean of the axial map: noise that lifts the per-vertex maximum by over a
+    dioptre moves Kmax by less than half that (test A without its bump: 44.35 D at the apex)."""
+    clean = build_surface(Settings(params=CorneaParams(h0=0.0), grid=40))
+    noisy = build_surface(Settings(params=CorneaParams(h0=0.0), grid=40, snr_db=60.0))
+    r = []
+    for surf in (clean, noisy):
+        c = estimate_curvature(surf.vertices, surf.faces)
+        m = clinical_maps(surf, c)
+        r.append((readouts(surf, c, m)["kmax"]["d"], m.axial_power[m.rho < 4.0].max()))
+    assert r[0][0] == pytest.approx(337.5 / 7.61, abs=0.1)
+    assert r[1][1] - r[0][1] > 1.0  # the noisy map's own maximum is far off
+    assert abs(r[1][0] - r[0][0]) < 0.5 * (r[1][1] - r[0][1])  # Kmax at most half as much
