@@ -557,25 +557,43 @@ def _thinnest(local: np.ndarray, faces: np.ndarray, values: np.ndarray
 
 
 def _smoothed_max(local: np.ndarray, areas: np.ndarray, values: np.ndarray,
-                  among: np.ndarray, radius: float, candidates: int = 256
-                  ) -> tuple[float, int]:
+                  among: np.ndarray, radius: float) -> tuple[float, int]:
     """Largest disc mean of a field, and the vertex it is centred on.
 
-    The area-weighted mean of ``values`` over the vertices within ``radius`` (x′–y′) of
-    a vertex, maximised over ``among``; tried at the ``candidates`` highest vertices
-    (a disc mean is at most its disc's largest value, so the maximum is near them).
+    The mean of ``values`` over the vertices within ``radius`` (x′–y′) of a vertex,
+    weighted by area, tapered linearly to 0 over the outer fifth of the radius
+    (continuous as vertices cross the rim), maximised
+    over the vertices ``among``. Exact, not a heuristic: a disc's mean is at most its
+    largest value, so only discs holding a vertex above the mean
+    of the highest vertex's disc can win, and only those are evaluated.
     """
     from scipy.spatial import cKDTree
 
-    order = among[np.argsort(values[among])[::-1][:candidates]]
-    tree = cKDTree(local[:, :2])
-    best, at = -np.inf, int(order[0])
-    for i, nbrs in zip(order, tree.query_ball_point(local[order, :2], radius), strict=True):
-        nb = np.asarray(nbrs)
-        mean = float(np.sum(areas[nb] * values[nb]) / np.sum(areas[nb]))
-        if mean > best:
-            best, at = mean, int(i)
-    return best, at
+    xy = np.ascontiguousarray(local[:, :2])
+    tree = cKDTree(xy)
+
+    def disc_means(centres: np.ndarray) -> np.ndarray:
+        lists = tree.query_ball_point(xy[centres], radius)
+        counts = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+        flat = np.fromiter((i for x in lists for i in x), dtype=np.int64, count=int(counts.sum()))
+        owner = np.repeat(centres, counts)
+        d = np.sqrt(np.sum((xy[flat] - xy[owner]) ** 2, axis=1))
+        # full weight inside 0.8 r, falling linearly to 0 at the rim: a vertex crossing
+        # the rim changes nothing
+        w = areas[flat] * np.clip((radius - d) / (0.2 * radius), 0.0, 1.0)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        return np.add.reduceat(w * values[flat], starts) / np.add.reduceat(w, starts)
+
+    top = among[int(np.argmax(values[among]))]
+    bound = float(disc_means(np.array([top]))[0])
+    hot = among[values[among] > bound]
+    near = np.unique(np.concatenate(
+        [np.asarray(x, dtype=np.int64) for x in tree.query_ball_point(local[hot, :2], radius)]
+        + [np.array([top])]))
+    cand = np.intersect1d(near, among)
+    means = disc_means(cand)
+    best = int(np.argmax(means))
+    return float(means[best]), int(cand[best])
 
 
 def _finite(x: float) -> float | None:

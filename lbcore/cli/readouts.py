@@ -10,7 +10,14 @@ import sys
 from ..analysis import build_surface
 from ..curvature import ESTIMATORS, estimate_curvature
 from ..eigen import DEFAULT_SOLVER
-from ..readouts import BFS_ZONE_MM, KMAX_ZONE_MM, SIM_K_ZONE_MM, clinical_maps, readouts
+from ..readouts import (
+    AXES,
+    BFS_ZONE_MM,
+    KMAX_ZONE_MM,
+    SIM_K_ZONE_MM,
+    clinical_maps,
+    readouts,
+)
 from .options import add_surface_options, curvature_option, number, settings_from_args
 
 __all__ = ["register", "strict_json"]
@@ -54,6 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"Sim-K zone diameter, mm (default {SIM_K_ZONE_MM:g})")
     r.add_argument("--kmax-zone", type=number, default=KMAX_ZONE_MM, metavar="MM",
                    help=f"Kmax search zone diameter, mm (default {KMAX_ZONE_MM:g})")
+    r.add_argument("--axis", default="z", choices=AXES,
+                   help="vertex normal axis: the device's z axis (default) or the surface's "
+                        "own (its vector area: moves with --rotate)")
     r.add_argument("--json", action="store_true", help="print one JSON object to stdout")
     r.set_defaults(run=_readouts, k=1, boundary="neumann", solver=DEFAULT_SOLVER)
 
@@ -72,7 +82,7 @@ def _readouts(args: argparse.Namespace) -> int:
     surf = build_surface(settings)
     curv = estimate_curvature(surf.vertices, surf.faces, settings.curvature,
                               **dict(settings.curvature_options))
-    maps = clinical_maps(surf, curv, args.bfs_zone, args.bfs_radius)
+    maps = clinical_maps(surf, curv, args.bfs_zone, args.bfs_radius, args.axis)
     out = readouts(surf, curv, maps, args.sim_k_zone, args.kmax_zone, args.bfs_zone,
                    args.bfs_radius)
     out = {"n_vertices": surf.n_vertices, "curvature_method": curv.method, **out}
