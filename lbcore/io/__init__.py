@@ -95,6 +95,8 @@ READERS: dict[str, Reader] = {
     "mesh": Reader("meshes", "read_mesh",
                    _suffix(".ply", ".obj", ".stl", ".vtk", ".vtp", ".off"),
                    "triangle mesh (PLY, OBJ, STL, VTK, VTP, OFF), analysed as given"),
+    "zernike": Reader("zernike", "read_zernike", _suffix(".zer", ".zernike"),
+                      "Zernike wavefront coefficients (OSA/ANSI j or n,m; µm; pupil radius)"),
     "grid": Reader("grid", "read_grid", _suffix(".csv", ".txt", ".dat", ".asc", ".tsv", ".xyz"),
                    "gridded elevation text: x header row and y column, or x, y, z columns"),
 }
