@@ -222,6 +222,8 @@ def _feature_distances(rows: list[dict[str, str]], columns: list[str]) -> np.nda
 BASELINES: dict[str, tuple[tuple[str, ...], ...]] = {
     "central K + Kmax (readouts)": (("sim_k_mean_d", "kmax_d"),),
     "central + steepest mean-curvature power": (("h_central_d", "h_p99_d"),),
+    "Zernike coefficients of the elevation (j ≤ 27)":
+        (tuple(f"zernike_{j}_um" for j in range(28)),),
 }
 
 

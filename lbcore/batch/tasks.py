@@ -124,6 +124,8 @@ def _row_of(task: Task, result: Analysis) -> tuple[dict[str, Any], dict[str, np.
     central = result.surface.radius_mask(1.5)
     row["h_central_d"] = float(np.average(power[central], weights=result.mass[central]))
     row["h_p99_d"] = float(np.percentile(power[result.surface.radius_mask(4.0)], 99))
+    row.update(_readout_columns(task, result))
+    row.update(_zernike_columns(result))
     lam = result.eigenbasis.values
     for i in range(1, EIGENVALUE_COLUMNS + 1):
         row[f"lambda_{i}"] = float(lam[i]) if i < len(lam) else None
@@ -149,6 +151,44 @@ def _row_of(task: Task, result: Analysis) -> tuple[dict[str, Any], dict[str, np.
     for stage, seconds in result.timings.items():
         row[f"time_{stage}_s"] = seconds
     return row, arrays
+
+
+#: Zernike terms of the elevation written to the table (OSA/ANSI j = 0 … 27: order 6).
+ZERNIKE_COLUMNS = 28
+
+
+def _readout_columns(task: Task, result: Analysis) -> dict[str, Any]:
+    """The clinical readouts as flat columns (None where a readout does not apply)."""
+    from ..readouts import maps_for, readouts
+
+    try:
+        r = readouts(result.surface, result.curvature, maps_for(result.surface, result.curvature))
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        log.info("%s: no readouts (%s)", task.input, exc)
+        return {}
+    sim, kmax, bfs = r["sim_k"], r["kmax"], r["bfs"]
+    pachy = r.get("pachymetry") or {}
+    mean = None if sim["flat_d"] is None or sim["steep_d"] is None else \
+        0.5 * (sim["flat_d"] + sim["steep_d"])
+    return {"sim_k_flat_d": sim["flat_d"], "sim_k_steep_d": sim["steep_d"], "sim_k_mean_d": mean,
+            "sim_k_astig_d": sim["astig_d"], "sim_k_axis_deg": sim["axis_deg"],
+            "kmax_d": kmax["d"], "kmax_x_mm": kmax["x_mm"], "kmax_y_mm": kmax["y_mm"],
+            "bfs_radius_mm": bfs["radius_mm"], "bfs_rms_um": bfs["rms_um"], "i_s_d": r["i_s_d"],
+            "q": r["q"], "pachy_min_um": pachy.get("min_um"), "pachy_apex_um": pachy.get("apex_um")}
+
+
+def _zernike_columns(result: Analysis) -> dict[str, Any]:
+    """Zernike coefficients (µm, ANSI) of the elevation over the surface's aperture."""
+    from ..zernike import fit_zernike
+
+    xy = result.surface.xy if result.surface.xy is not None else result.surface.vertices[:, :2]
+    radius = float(np.hypot(xy[:, 0], xy[:, 1]).max())
+    z_um = 1000.0 * result.surface.vertices[:, 2]
+    try:
+        fit = fit_zernike(xy[:, 0], xy[:, 1], z_um, ZERNIKE_COLUMNS, radius, weights=result.mass)
+    except (ValueError, np.linalg.LinAlgError):
+        return {}
+    return {f"zernike_{j}_um": float(c) for j, c in enumerate(fit.coefficients)}
 
 
 def _peak_rss_mb() -> float | None:
