@@ -228,8 +228,8 @@ def test_cohort_draws_the_documented_groups():
     assert all(t.settings.params.h0 == 0 for t in normal)
     for t in cones:
         p = t.settings.params
-        assert p.h0 < 0  # protruding in the sag convention
-        added = -p.h0 / p.sigma_x**2 * 337.5
+        assert p.h0 > 0 and p.bump_sign == -1.0  # the protruding form
+        added = p.h0 / p.sigma_x**2 * 337.5
         assert 2 - 1e-9 <= added <= 10 + 1e-9
         # the cone sits 0.5-1 mm from the vertex in the inferior half once turned
         turn = np.radians(t.settings.rotate[2])

@@ -24,8 +24,9 @@ inferior half (within 45° of straight down); its width σ uniform in 0.8–1.5 
 height set by the power it adds at its apex, ΔP = 337.5 h / σ², uniform in 2–10 D,
 which takes a normal cornea's 43–44 D into the 47–55 D of probable to clinical
 keratoconus by Rabinowitz's criteria (central K > 47.2 D probable, > 48.7 D
-clinical; as tabulated in PMC7853137). In the model's sag convention the protruding
-cone is a negative h0.
+clinical; as tabulated in PMC7853137). The cone is the model's protruding form
+(``bump_sign = −1``: the bump is taken from the sag, so the surface comes forward,
+and from the thickness, so the cornea thins under the cone as a keratoconic one does).
 """
 
 from __future__ import annotations
@@ -136,7 +137,7 @@ def cohort_tasks(spec: CohortSpec, base: Settings) -> list[Task]:
             cx, cy = dist * math.cos(angle), dist * math.sin(angle)
             x0 = cx * math.cos(back) - cy * math.sin(back)
             y0 = cx * math.sin(back) + cy * math.cos(back)
-            params.update(h0=-height, sigma_x=width, sigma_y=width, x0=x0, y0=y0)
+            params.update(h0=height, bump_sign=-1.0, sigma_x=width, sigma_y=width, x0=x0, y0=y0)
             labels.update(cone_height_um=1000 * height, cone_width_mm=width,
                           cone_decentration_mm=dist, cone_added_power_d=added)
         try:
