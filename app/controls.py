@@ -26,31 +26,103 @@ from superqt import QLabeledDoubleSlider, QLabeledSlider
 from superqt.utils import signals_blocked
 
 from lbcore.mesh import DENSITIES
+from lbcore.model import PARAM_INFO, PRESET_INFO
 
 from .state import FIELD_NAMES, VIEWER_PRESETS, ViewerState
 
-__all__ = ["ControlPanel", "PARAM_SLIDERS"]
+__all__ = ["ControlPanel", "PARAM_SLIDERS", "K_MIN", "SNR_RANGE"]
 
-#: name -> (label, unit, minimum, maximum, step)
+#: name -> (label, unit, minimum, maximum, step), from :data:`lbcore.model.PARAM_INFO`.
 PARAM_SLIDERS: dict[str, tuple[str, str, float, float, float]] = {
-    "rx": ("Rx", "mm", 6.0, 10.0, 0.01),
-    "ry": ("Ry", "mm", 6.0, 10.0, 0.01),
-    "qx": ("Qx", "", -1.0, 1.0, 0.01),
-    "qy": ("Qy", "", -1.0, 1.0, 0.01),
-    "h0": ("h0", "mm", -0.3, 0.45, 0.001),
-    "sigma_x": ("σx", "mm", 0.1, 3.0, 0.01),
-    "sigma_y": ("σy", "mm", 0.1, 3.0, 0.01),
-    "x0": ("x0", "mm", -4.0, 4.0, 0.01),
-    "y0": ("y0", "mm", -4.0, 4.0, 0.01),
+    name: (p.label, p.unit, p.low, p.high, p.step) for name, p in PARAM_INFO.items()
 }
+
+#: The k slider's minimum: with fewer modes the reconstruction is a point (k = 1)
+#: or a line (k = 2), and view (d) shows nothing.
+K_MIN = 3
+
+#: The SNR slider's range and step, dB.
+SNR_RANGE = (40.0, 120.0, 0.5)
+
+_TIPS = {
+    "rx": "apical radius of curvature along x (Eq. 8)",
+    "ry": "apical radius of curvature along y (Eq. 8)",
+    "qx": "conic asphericity along x (Eq. 8); 0 is a sphere, −1 a paraboloid",
+    "qy": "conic asphericity along y (Eq. 8)",
+    "h0": "height of the keratoconus bump; it thins the cornea by as much (Eq. 9)",
+    "sigma_x": "width of the bump along x",
+    "sigma_y": "width of the bump along y",
+    "x0": "centre of the bump, x",
+    "y0": "centre of the bump, y",
+}
+
+def _decimals(step: float) -> int:
+    text = f"{step:g}"
+    return len(text.split(".")[1]) if "." in text else 0
+
 
 def _double_slider(lo: float, hi: float, step: float) -> QLabeledDoubleSlider:
     s = QLabeledDoubleSlider(Qt.Orientation.Horizontal)
     s.setRange(lo, hi)
     s.setSingleStep(step)
-    decimals = max(0, len(f"{step:g}".split(".")[1]) if "." in f"{step:g}" else 0)
-    s.setDecimals(decimals)
+    s.setDecimals(_decimals(step))
     return s
+
+
+def _number(value: float, decimals: int) -> str:
+    return f"{value:.{decimals}f}".replace("-", "−")
+
+
+class _RangeNote(QLabel):
+    """Says, under a slider, when a typed value was outside its range and what was taken.
+
+    superqt's value label clamps what is typed into it without a word; this
+    watches the text the user typed and compares it with the range once editing
+    ends (and the clamped value is set).
+    """
+
+    def __init__(self, name: str, slider, decimals: int) -> None:
+        super().__init__("")
+        self.name = name
+        self.slider = slider
+        self.decimals = decimals
+        self.typed: str | None = None
+        self.setWordWrap(True)
+        self.setStyleSheet("color: #b35900;")
+        self.hide()
+        label = slider._label  # superqt's editable value label (a QLineEdit)
+        label.textEdited.connect(self._edited)
+        label.editingFinished.connect(self._finished)
+        slider.valueChanged.connect(self._moved)
+
+    def _edited(self, text: str) -> None:
+        self.typed = text
+
+    def _moved(self) -> None:
+        if self.typed is None:  # a drag or a key: any old note no longer applies
+            self.say("")
+
+    def _finished(self) -> None:
+        typed, self.typed = self.typed, None
+        if typed is None:
+            return
+        try:
+            value = float(typed.replace("−", "-"))
+        except ValueError:
+            return
+        lo, hi = self.slider.minimum(), self.slider.maximum()
+        if lo <= value <= hi:
+            self.say("")
+            return
+        used = hi if value > hi else lo
+        self.say(f"{self.name} = {typed} is outside the slider's range "
+                 f"{_number(lo, self.decimals)} … {_number(hi, self.decimals)}; "
+                 f"{_number(used, self.decimals)} is used")
+
+    def say(self, text: str) -> None:
+        """Show ``text`` (or hide the note, for ``""``)."""
+        self.setText(text)
+        self.setVisible(bool(text))
 
 
 class ControlPanel(QWidget):
@@ -72,13 +144,20 @@ class ControlPanel(QWidget):
         presets = QGroupBox("Preset")
         pl = QHBoxLayout(presets)
         self.preset = QComboBox()
-        self.preset.addItems(list(VIEWER_PRESETS))
+        for i, name in enumerate(VIEWER_PRESETS):
+            self.preset.addItem(name)
+            self.preset.setItemData(i, PRESET_INFO[name].description, Qt.ItemDataRole.ToolTipRole)
+        self.preset.setToolTip("the paper's surfaces; choose one from the Presets menu "
+                               "(or lbviewer --preset NAME)")
         self.reset = QPushButton("Reset to preset")
+        self.reset.setToolTip("put the model parameters back to the preset's")
         pl.addWidget(self.preset, 1)
         pl.addWidget(self.reset)
         layout.addWidget(presets)
 
         self.sliders: dict[str, QLabeledDoubleSlider] = {}
+        #: Inline notes under the sliders (typed values outside the range).
+        self.notes: dict[str, _RangeNote] = {}
         groups = (("Cornea: biconic (Eq. 8)", ("rx", "ry", "qx", "qy")),
                   ("Keratoconus bump", ("h0", "sigma_x", "sigma_y", "x0", "y0")))
         for title, names in groups:
@@ -88,18 +167,26 @@ class ControlPanel(QWidget):
                 label, unit, lo, hi, step = PARAM_SLIDERS[name]
                 s = _double_slider(lo, hi, step)
                 s.valueChanged.connect(self.geometry_changed)
+                s.setToolTip(f"{_TIPS[name]}; drag, or click the number and type a value")
                 self.sliders[name] = s
                 form.addRow(f"{label} ({unit})" if unit else label, s)
+                self.notes[name] = _RangeNote(label, s, _decimals(step))
+                form.addRow(self.notes[name])
             layout.addWidget(box)
 
         noise = QGroupBox("Noise (awgn)")
         nf = QFormLayout(noise)
         self.noise = QCheckBox("add noise")
-        self.snr = _double_slider(40.0, 120.0, 0.5)
+        self.snr = _double_slider(*SNR_RANGE)
+        self.snr.setToolTip("signal-to-noise ratio of the elevation noise (awgn), dB")
+        self.noise.setToolTip("add white Gaussian noise to the elevation, as the paper does")
         self.seed = QSpinBox()
         self.seed.setRange(0, 2**31 - 1)
+        self.seed.setToolTip("seed of the noise (and of the eigensolver's start vectors)")
         nf.addRow(self.noise)
         nf.addRow("SNR (dB)", self.snr)
+        self.notes["snr"] = _RangeNote("SNR", self.snr, _decimals(SNR_RANGE[2]))
+        nf.addRow(self.notes["snr"])
         nf.addRow("seed", self.seed)
         layout.addWidget(noise)
         self.noise.toggled.connect(self.geometry_changed)
@@ -126,13 +213,21 @@ class ControlPanel(QWidget):
         self.kmax = QSpinBox()
         self.kmax.setRange(2, 500)
         self.k = QLabeledSlider(Qt.Orientation.Horizontal)
-        self.k.setRange(1, 300)
+        self.k.setRange(K_MIN, 300)
+        self.density.setToolTip("vertices of the lattice mesh (the paper's three densities)")
+        self.grid.setToolTip("lattice steps across the radius, for a custom density")
+        self.curvature.setToolTip("how curvature is estimated on the mesh")
+        self.field.setToolTip("the scalar field of the spectrum plots and of view (c)")
+        self.kmax.setToolTip("eigenpairs computed per surface (a change solves again)")
+        self.k.setToolTip("eigenvectors in the reconstruction of view (d); no new solve")
         mf.addRow("density", self.density)
         mf.addRow("grid", self.grid)
         mf.addRow("curvature", self.curvature)
         mf.addRow("spectrum field", self.field)
         mf.addRow("modes computed", self.kmax)
         mf.addRow("eigenvectors k", self.k)
+        self.notes["k"] = _RangeNote("k", self.k, 0)
+        mf.addRow(self.notes["k"])
         layout.addWidget(mesh)
         self.density.currentIndexChanged.connect(self._density_picked)
         self.grid.valueChanged.connect(self.geometry_changed)
@@ -171,8 +266,11 @@ class ControlPanel(QWidget):
         ValueError
             For an invalid parameter combination (the message names it).
         """
-        values = {name: round(s.value(), 6) for name, s in self.sliders.items()}
-        st = replace(base, noise=self.noise.isChecked(), snr_db=float(self.snr.value()),
+        # Rounded to the sliders' steps: a drag leaves values such as 70.4225352112676.
+        values = {name: round(s.value(), _decimals(PARAM_SLIDERS[name][4]))
+                  for name, s in self.sliders.items()}
+        snr = round(float(self.snr.value()), _decimals(SNR_RANGE[2]))
+        st = replace(base, noise=self.noise.isChecked(), snr_db=snr,
                      seed=int(self.seed.value()), grid=int(self.grid.value()),
                      curvature=str(self.curvature.currentData()),
                      field=str(self.field.currentData()), kmax=int(self.kmax.value()),

@@ -1,32 +1,36 @@
-"""The engine side of the viewer: the staged pipeline, and the process that serves it.
+"""The engine side of the viewer: the process that runs :func:`lbcore.analysis.stages`.
 
 Nothing here imports Qt, so the engine process starts quickly and never touches
-the GUI. See :mod:`app.worker` for the GUI side.
+the GUI. The stages and their order are lbcore's; this module only turns them
+into messages for the window (see :mod:`app.worker` for the GUI side).
 """
 
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-import numpy as np
+from lbcore.analysis import stages
+from lbcore.spectral import Projections
 
-from lbcore.analysis import build_surface, field_values
-from lbcore.curvature import estimate_curvature
-from lbcore.eigen import Cancelled, solve_eigenbasis
-from lbcore.operators import assemble
-from lbcore.spectral import project, reconstruct
-
-from .state import FIELD_NAMES, ViewerState
+from .state import ViewerState
 from .transfer import SHARED, send_item
 
-__all__ = ["Job", "Projections", "pipeline", "serve"]
+__all__ = ["Job", "BasisExtra", "Done", "pipeline", "serve", "solves"]
 
 log = logging.getLogger(__name__)
+
+#: Eigensolves this process has started (reported to the window with every ``done``).
+_solves = 0
+
+
+def solves() -> int:
+    """How many eigensolves this process has started."""
+    return _solves
+
 
 @dataclass(frozen=True)
 class Job:
@@ -36,129 +40,73 @@ class Job:
     state: ViewerState
 
 
+@dataclass(frozen=True)
+class BasisExtra:
+    """What comes with an eigenbasis besides the eigenpairs.
+
+    Attributes
+    ----------
+    projections : Projections
+        The basis's projections for the window's ``k`` (computed here: each reads
+        the whole basis, 10–50 ms apiece at 45,225 vertices).
+    target : int
+        The modes the solve is after (the basis has ``k`` of them).
+    final : bool
+        Whether this is the whole basis rather than a partial one.
+    """
+
+    projections: Projections
+    target: int
+    final: bool
+
+
+@dataclass(frozen=True)
+class Done:
+    """The end of a job: seconds taken and the engine's eigensolves so far."""
+
+    seconds: float
+    solves: int
+
+
 def pipeline(job: Job) -> Iterator[tuple[str, int, object]]:
     """The stages of a geometry change, as ``(kind, generation, payload)``.
 
     Kinds: ``stage`` (payload: a description), ``surface``, ``curvature``,
-    ``eigen`` (payload: ``(operators, eigenbasis, projections)``; first partial
-    bases, the modes converged so far, then the full one; ``operators`` is
-    ``None`` after the first; see :class:`Projections`),
-    ``done`` (seconds taken),
+    ``eigen`` (payload: ``(operators, eigenbasis, extra)``; first partial bases,
+    the modes converged so far, then the full one; ``operators`` is ``None``
+    after the first; ``extra``: :class:`BasisExtra`), ``done`` (:class:`Done`),
     ``error`` (a one-line message: the job's exception, reported like a result so
     that the latest-wins rule applies to it too).
     """
     try:
-        yield from _stages(job)
+        yield from _items(job)
     except Exception as exc:  # noqa: BLE001 - every job error is shown in the window
         text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         log.warning("job %d failed: %s", job.generation, text)
         yield ("error", job.generation, text)
 
 
-def _stages(job: Job) -> Iterator[tuple[str, int, object]]:
+def _items(job: Job) -> Iterator[tuple[str, int, object]]:
+    global _solves
     t0 = time.perf_counter()
     g = job.generation
-    s = job.state.settings()
-    yield ("stage", g, "building the surface")
-    surface = build_surface(s)
-    yield ("surface", g, surface)
-    yield ("stage", g, f"curvature ({s.curvature})")
-    curvature = estimate_curvature(surface.vertices, surface.faces, s.curvature)
-    yield ("curvature", g, curvature)
-    yield ("stage", g, "assembling C and B")
-    ops = assemble(surface.vertices, surface.faces, s.boundary)
-    k = min(s.k, surface.n_vertices - 1)
-    yield ("stage", g, f"eigensolve: {k} modes of {surface.n_vertices:,} vertices")
-    sent_ops = False
-    for eig in _progressive_eigenbasis(ops, k, s.solver, s.seed):
-        extra = projections(surface, curvature, ops.mass, eig.vectors, job.state.k)
-        # the operators cross the pipe once; later bases of the same job come alone
-        yield ("eigen", g, (None if sent_ops else ops, eig, extra))
-        sent_ops = True
-    yield ("done", g, time.perf_counter() - t0)
-
-
-@dataclass(frozen=True)
-class Projections:
-    """What the window needs of an eigenbasis besides the eigenpairs, computed here.
-
-    Each of these reads the whole basis (45,225 × 300 doubles, 108 MB); done in
-    the window they would hold its GUI thread 10–50 ms apiece.
-
-    Attributes
-    ----------
-    coords : ndarray, shape (K, 3)
-        ``Φᵀ B V``: the vertex coordinates' coefficients, mm².
-    coefficients : dict of str to ndarray, shape (K,)
-        ``Φᵀ B f`` of each field of :data:`app.state.FIELD_NAMES`.
-    k : int
-        The mode count of ``reconstruction``.
-    reconstruction : ndarray, shape (n_vertices, 3)
-        The vertices rebuilt from the first ``k`` modes, mm.
-    """
-
-    coords: np.ndarray
-    coefficients: dict[str, np.ndarray]
-    k: int
-    reconstruction: np.ndarray
-
-
-def projections(surface, curvature, mass: np.ndarray, vectors: np.ndarray,
-                k: int) -> Projections:
-    """The :class:`Projections` of ``vectors`` (shape (n, K)) for the window's ``k``."""
-    names = list(FIELD_NAMES)
-    # One product for the coordinates and every field: the basis is read once.
-    columns = np.column_stack([surface.vertices]
-                              + [field_values(surface, curvature, name) for name in names])
-    both = project(vectors, mass, columns)
-    coords = np.ascontiguousarray(both[:, :3])
-    coefficients = {name: np.ascontiguousarray(both[:, 3 + i]) for i, name in enumerate(names)}
-    k = max(1, min(int(k), vectors.shape[1]))
-    return Projections(coords, coefficients, k, reconstruct(vectors, coords, k))
-
-
-class _Cancelled(Exception):
-    pass
-
-
-def _progressive_eigenbasis(ops, k: int, solver: str, seed: int) -> Iterator:
-    """The eigenbasis, preceded by partial ones as their modes converge.
-
-    The solve runs in a thread of this (engine) process so that partial bases can
-    be yielded while it goes on; abandoning the generator (a newer job) stops the
-    solve within a block of solves (``stop``), so it does not compete with the next.
-    """
-    found: queue.Queue = queue.Queue()
-    cancel = threading.Event()
-    outcome: dict[str, object] = {}
-
-    def progress(partial) -> None:
-        if cancel.is_set():
-            raise _Cancelled
-        found.put(partial)
-
-    def run() -> None:
-        try:
-            outcome["basis"] = solve_eigenbasis(ops, k, solver, seed=seed, progress=progress,
-                                                stop=cancel.is_set, allocate=SHARED.allocate)
-        except (_Cancelled, Cancelled):
-            pass
-        except Exception as exc:  # noqa: BLE001 - handed to the generator, re-raised there
-            outcome["error"] = exc
-        finally:
-            found.put(None)
-
-    thread = threading.Thread(target=run, name="eigensolve", daemon=True)
-    thread.start()
-    try:
-        while (partial := found.get()) is not None:
-            yield partial
-    finally:
-        cancel.set()
-    thread.join()
-    if "error" in outcome:
-        raise outcome["error"]  # type: ignore[misc]
-    yield outcome["basis"]
+    ops = None
+    for stage in stages(job.state.settings(), progressive=True, allocate=SHARED.allocate,
+                        project_k=job.state.k, clamp_k=True):
+        if stage.kind == "step":
+            yield ("stage", g, stage.value)
+        elif stage.kind in ("surface", "curvature"):
+            yield (stage.kind, g, stage.value)
+        elif stage.kind == "operators":
+            ops = stage.value
+            _solves += 1  # what follows is an eigensolve
+        elif stage.kind in ("partial", "eigenbasis"):
+            extra = BasisExtra(stage.projections, stage.target, stage.kind == "eigenbasis")
+            # the operators cross the pipe once; later bases of the same job come alone
+            yield ("eigen", g, (ops, stage.value, extra))
+            ops = None
+        elif stage.kind == "done":
+            yield ("done", g, Done(time.perf_counter() - t0, _solves))
 
 
 def _warm_up() -> None:

@@ -9,9 +9,37 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["main"]
+__all__ = ["main", "NO_DISPLAY"]
 
 log = logging.getLogger(__name__)
+
+#: What ``lbviewer`` says when there is no screen to open the window on.
+NO_DISPLAY = (
+    "lbviewer: error: no display: neither DISPLAY nor WAYLAND_DISPLAY is set, so the "
+    "window has nowhere to open.\n"
+    "  On a desktop, run lbviewer in its terminal. On a server, run it on a virtual "
+    "screen:\n"
+    "    xvfb-run -a -s \"-screen 0 1920x1200x24\" lbviewer\n"
+    "  or write a picture of the window without any display:\n"
+    "    lbviewer --screenshot lbviewer.png"
+)
+
+
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _choose_platform(screenshot: bool) -> str | None:
+    """The Qt platform to ask for, or None for Qt's own choice.
+
+    With no display, ``--screenshot`` renders with Qt's ``offscreen`` platform
+    (and VTK's EGL off-screen windows); a platform the user set is kept.
+    """
+    if os.environ.get("QT_QPA_PLATFORM"):
+        return None
+    if screenshot and not _has_display():
+        return "offscreen"
+    return None
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -80,12 +108,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                   "writable directory", file=sys.stderr)
             return 2
 
+    platform = _choose_platform(bool(args.screenshot))
+    if platform is not None:
+        os.environ["QT_QPA_PLATFORM"] = platform
+        # VTK would try X first and warn about it; EGL renders without a display.
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    elif not args.screenshot and not _has_display() and not os.environ.get("QT_QPA_PLATFORM"):
+        print(NO_DISPLAY, file=sys.stderr)
+        return 2
+
     from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
     from .window import MainWindow
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setApplicationName("lbviewer")
     window = MainWindow(state)
     if args.session:
         try:

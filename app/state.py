@@ -13,25 +13,22 @@ from pathlib import Path
 
 from lbcore import PARAM_NAMES, PRESETS, CorneaParams, Settings
 from lbcore.curvature import ESTIMATORS
+from lbcore.fields import FIELD_INFO
+from lbcore.model import PRESET_INFO
 
 __all__ = ["ViewerState", "VIEWER_PRESETS", "FIELD_NAMES", "SESSION_FORMAT", "save_session",
            "load_session"]
 
 SESSION_FORMAT = "lbviewer-session/1"
 
-#: Presets of the window: the paper's test A, Fig. 5's stages, Fig. 6's B and C.
 #: The fields of the spectrum (and of view (c)), by short name, with their names on screen.
-FIELD_NAMES = {"gaussian": "Gaussian curvature", "mean": "mean curvature",
-               "thickness": "thickness"}
+FIELD_NAMES = {name: f.label for name, f in FIELD_INFO.items()}
 
+#: Presets of the window, by lbcore's names (``resources/presets.json``): the state
+#: fields each one sets (the paper's test A, Fig. 5's stages, Fig. 6's B and C).
 VIEWER_PRESETS: dict[str, dict[str, object]] = {
-    "A": {"params": PRESETS["A"]},
-    "Fig. 5 A": {"params": PRESETS["fig5-A"]},
-    "Fig. 5 B": {"params": PRESETS["fig5-B"]},
-    "Fig. 5 C": {"params": PRESETS["fig5-C"]},
-    "Fig. 6 B (moved)": {"params": PRESETS["A"], "rotate": (45.0, 0.0, 0.0),
-                         "translate": (0.4, 0.0, 0.0)},
-    "Fig. 6 C (scaled)": {"params": PRESETS["A"], "scale": 1.005},
+    name: {"params": p.params, "rotate": p.rotate, "translate": p.translate, "scale": p.scale}
+    for name, p in PRESET_INFO.items()
 }
 
 
@@ -147,7 +144,7 @@ class ViewerState:
             raise ValueError(f"grid must be from 4 to 200 steps, got {self.grid}")
         if self.curvature not in ESTIMATORS:
             raise ValueError(f"unknown curvature estimator {self.curvature!r}")
-        if self.field not in ("gaussian", "mean", "thickness"):
+        if self.field not in FIELD_NAMES:
             raise ValueError(f"unknown field {self.field!r}")
         if not 2 <= self.kmax <= 500:
             raise ValueError(f"kmax must be from 2 to 500, got {self.kmax}")

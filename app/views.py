@@ -118,6 +118,8 @@ class SurfaceView(QWidget):
         super().__init__(parent)
         self.turns = turns
         self.backend = view_backend(backend)
+        self._title_text = title
+        self.stale = False
         self.title = QLabel(title)
         self.title.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.title.setStyleSheet("font-weight: bold;")
@@ -198,10 +200,24 @@ class SurfaceView(QWidget):
     # -- what is shown --------------------------------------------------------------------
     def set_title(self, text: str, label: str | None = None) -> None:
         """Change the view's title and, optionally, its colour-bar label."""
-        self.title.setText(text)
+        self._title_text = text
+        self._show_title()
         if label is not None and label != self.label:
             self.label = label
             self.run_later(self._rebuild)
+
+    #: What a stale view's title adds.
+    STALE_NOTE = "  [last valid surface: the controls' values are invalid]"
+
+    def set_stale(self, on: bool) -> None:
+        """Mark the view as showing the last valid surface, not what the controls say."""
+        self.stale = bool(on)
+        self._show_title()
+
+    def _show_title(self) -> None:
+        self.title.setText(self._title_text + (self.STALE_NOTE if self.stale else ""))
+        self.title.setStyleSheet("font-weight: bold;" + (" color: #b35900;" if self.stale
+                                                          else ""))
 
     def show_surface(self, vertices: np.ndarray, faces: np.ndarray,
                      scalars: np.ndarray | None, clim: tuple[float, float] | None,

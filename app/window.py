@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 from PySide6.QtCore import QElapsedTimer, QPoint, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QImage, QKeySequence, QPainter
+from PySide6.QtGui import QAction, QIcon, QImage, QKeySequence, QPainter
 from PySide6.QtWidgets import (
     QApplication,
     QCheckBox,
@@ -29,16 +29,17 @@ from PySide6.QtWidgets import (
     QLabel,
     QMainWindow,
     QMessageBox,
+    QProgressBar,
     QScrollArea,
     QSpinBox,
     QSplitter,
     QWidget,
 )
-from superqt.utils import qdebounced
+from superqt.utils import qdebounced, signals_blocked
 
-from lbcore.analysis import field_values
+from lbcore.fields import FIELD_INFO, field_values
 from lbcore.mesh import lattice_subset
-from lbcore.spectral import dna_distance, reconstruct, shape_dna
+from lbcore.spectral import Truncation, dna_distance, shape_dna
 
 from .controls import ControlPanel
 from .spectrum import SpectrumPanel
@@ -47,11 +48,53 @@ from .turns import TurnQueue
 from .views import SurfaceView, robust_range
 from .worker import Runner
 
-__all__ = ["MainWindow"]
+__all__ = ["MainWindow", "SHORTCUTS", "caption_text", "icon_path"]
 
 log = logging.getLogger(__name__)
 
-FIELD_UNITS = {"gaussian": "K (1/mm²)", "mean": "H (1/mm)", "thickness": "t (mm)"}
+FIELD_UNITS = {name: f.axis_label for name, f in FIELD_INFO.items()}
+
+#: Keys and mouse gestures, as the Help menu lists them.
+SHORTCUTS: tuple[tuple[str, str], ...] = (
+    ("left drag", "rotate (all four views turn together)"),
+    ("shift + left drag, middle drag", "pan"),
+    ("right drag, wheel", "zoom"),
+    ("hover", "the vertex under the mouse: position, K, H, thickness (status bar)"),
+    ("P", "pick the vertex under the mouse"),
+    ("T", "top view (a map seen from +z) on or off"),
+    ("R", "reset the camera to the oblique 3-D view"),
+    ("Ctrl+E", "export PNG (all views or the active one, with a caption)"),
+    ("Ctrl+S / Ctrl+O", "save / open a session"),
+    ("F1", "this list"),
+    ("Ctrl+Q", "quit"),
+)
+
+#: Share of the progress bar each stage fills before the eigensolve (the rest: its pairs).
+_PROGRESS_BEFORE_SOLVE = {"building the surface": 0, "surface": 5, "curvature": 20,
+                          "assembling": 25}
+
+
+def icon_path() -> Path:
+    """The window icon, ``resources/icon.png``."""
+    from importlib import resources
+
+    return Path(str(resources.files("resources").joinpath("icon.png")))
+
+
+def caption_text(state: ViewerState, n_vertices: int, k: int) -> str:
+    """One line naming what an exported picture shows: surface, density, SNR and k."""
+    p = state.params
+    noise = f"SNR {state.snr_db:g} dB (seed {state.seed})" if state.noise else "no noise"
+    motion = ""
+    if any(state.rotate) or any(state.translate):
+        motion = (f", rotated {tuple(round(a, 3) for a in state.rotate)}°, moved "
+                  f"{tuple(round(t, 3) for t in state.translate)} mm")
+    if state.scale != 1.0:
+        motion += f", scaled {state.scale:g}"
+    return (f"Rx {p.rx:g} Ry {p.ry:g} mm, Qx {p.qx:g} Qy {p.qy:g}, bump h0 {p.h0:g} mm "
+            f"σ {p.sigma_x:g}×{p.sigma_y:g} mm at ({p.x0:g}, {p.y0:g}){motion} · "
+            f"{n_vertices:,} vertices · {noise} · k = {k} of {state.kmax} · "
+            f"curvature {state.curvature}")
 
 
 class ExportDialog(QDialog):
@@ -67,9 +110,12 @@ class ExportDialog(QDialog):
         self.scale.setRange(1, 4)
         self.scale.setSuffix("×")
         self.transparent = QCheckBox("transparent background")
+        self.caption = QCheckBox("caption: surface, density, SNR and k")
+        self.caption.setChecked(True)
         form.addRow("export", self.what)
         form.addRow("scale", self.scale)
         form.addRow(self.transparent)
+        form.addRow(self.caption)
         buttons = QDialogButtonBox(QDialogButtonBox.StandardButton.Ok
                                    | QDialogButtonBox.StandardButton.Cancel)
         buttons.accepted.connect(self.accept)
@@ -80,41 +126,6 @@ class ExportDialog(QDialog):
 #: Meshes above this many vertices are drawn from a lattice subset of at most this
 #: many while the user interacts (k changes, camera drags); the full mesh follows.
 QUICK_VERTICES = 6_000
-
-
-class Truncation:
-    """The reconstruction ``Σ_{i<k} φ_i ĉ_i`` for any k, from the previous one.
-
-    Moving k by a few modes adds or removes just those modes instead of summing all
-    k again: a k change reads ``|Δk|`` columns of the eigenvectors, not ``k``
-    (at 45,225 vertices and k = 300, 20 ms of memory traffic otherwise).
-
-    Parameters
-    ----------
-    vectors : ndarray, shape (n_vertices, K)
-        Eigenvectors.
-    coords : ndarray, shape (K, 3)
-        The vertex coordinates' coefficients.
-    """
-
-    def __init__(self, vectors: np.ndarray, coords: np.ndarray, k: int = 0,
-                 value: np.ndarray | None = None) -> None:
-        self.vectors = vectors
-        self.coords = coords
-        self.k = int(k) if value is not None else 0
-        self.value = (np.zeros((vectors.shape[0], coords.shape[1])) if value is None
-                      else value)
-
-    def __call__(self, k: int) -> np.ndarray:
-        """The reconstruction with the first ``k`` modes, shape (n_vertices, 3), mm."""
-        if abs(k - self.k) >= k:  # summing afresh reads less
-            self.value = reconstruct(self.vectors, self.coords, k)
-        elif k > self.k:
-            self.value = self.value + self.vectors[:, self.k:k] @ self.coords[self.k:k]
-        elif k < self.k:
-            self.value = self.value - self.vectors[:, k:self.k] @ self.coords[k:self.k]
-        self.k = k
-        return self.value
 
 
 class MainWindow(QMainWindow):
@@ -137,6 +148,7 @@ class MainWindow(QMainWindow):
     def __init__(self, state: ViewerState | None = None, sync: bool = False) -> None:
         super().__init__()
         self.setWindowTitle("lbviewer — Laplace–Beltrami shape analysis of the cornea")
+        self.setWindowIcon(QIcon(str(icon_path())))
         self.resize(1600, 1000)
         self.base = state or ViewerState()
         self.shown: ViewerState | None = None  # the state of what is on screen
@@ -151,7 +163,10 @@ class MainWindow(QMainWindow):
         self.top_view = False
         self.lock_ranges = False
         self.active_view = 0
-        self.eigensolves = 0
+        self.eigensolves = 0  # eigenbases received (partial ones included)
+        self.engine_solves = 0  # eigensolves the engine reports it has started
+        self.stale = False  # the controls show an invalid combination
+        self._readout: int | None = None  # the vertex of the mouse readout
         self._gc_frozen = False
         self._coarse: tuple[np.ndarray, np.ndarray] | None = None
         self._coarse_key: tuple[int, int] | None = None  # (grid, vertices) of _coarse
@@ -195,6 +210,15 @@ class MainWindow(QMainWindow):
         split.setSizes([380, 1220])
         self.setCentralWidget(split)
         self.info = QLabel("")
+        self.info.setToolTip("the vertex under the mouse (hover, or P to pick)")
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 100)
+        self.progress.setMaximumWidth(220)
+        self.progress.setFormat("%p %")
+        self.progress.setToolTip("the computation of the latest change: the eigensolve "
+                                 "part counts the eigenpairs that have converged")
+        self.progress.hide()
+        self.statusBar().addPermanentWidget(self.progress)
         self.statusBar().addPermanentWidget(self.info)
 
         self.runner = Runner(sync=sync, parent=self)
@@ -244,10 +268,55 @@ class MainWindow(QMainWindow):
         for a in (self.top_action, reset, self.lock_action):
             view.addAction(a)
         presets = self.menuBar().addMenu("&Presets")
+        from lbcore.model import PRESET_INFO
+
         for name in VIEWER_PRESETS:
-            act = QAction(name, self)
+            act = QAction(f"{name}  —  {PRESET_INFO[name].description}", self)
+            act.setToolTip(PRESET_INFO[name].description)
             act.triggered.connect(lambda _=False, n=name: self.apply_preset(n))
             presets.addAction(act)
+        help_ = self.menuBar().addMenu("&Help")
+        keys = QAction("&Keys and mouse…", self)
+        keys.setShortcut(QKeySequence("F1"))
+        keys.triggered.connect(self.show_shortcuts)
+        about = QAction("&About lbviewer", self)
+        about.triggered.connect(self._about)
+        help_.addAction(keys)
+        help_.addAction(about)
+        export.setToolTip("save the views as PNG, with a caption of what they show")
+        self.top_action.setToolTip("a map seen from +z, parallel projection")
+        reset.setToolTip("back to the oblique 3-D view, the surface framed")
+        self.lock_action.setToolTip("keep the colour bars' ranges while parameters change")
+        for menu in (file, view, presets, help_):
+            menu.setToolTipsVisible(True)
+            # A menu closed with Escape leaves the menu bar in keyboard mode, where
+            # P would open Presets: the keys go back to the view under the mouse.
+            menu.aboutToHide.connect(lambda: QTimer.singleShot(0, self._focus_views))
+        self._help_text = "\n".join(f"{keys_:<32} {what}" for keys_, what in SHORTCUTS)
+
+    def _focus_views(self) -> None:
+        if QApplication.activePopupWidget() is not None:
+            return  # another menu is open (moving along the menu bar)
+        self.menuBar().clearFocus()
+        self.views[self.active_view].widget.setFocus(Qt.FocusReason.OtherFocusReason)
+
+    def show_shortcuts(self) -> None:
+        """The Help menu's list of keys and mouse gestures."""
+        rows = "".join(f"<tr><td><b>{k}</b></td><td>&nbsp;&nbsp;{w}</td></tr>"
+                       for k, w in SHORTCUTS)
+        box = QMessageBox(self)
+        box.setWindowTitle("lbviewer: keys and mouse")
+        box.setText(f"<table>{rows}</table><p>Keys act on the view under the mouse. "
+                    "Typed slider values: click the number next to a slider.</p>")
+        box.open()
+        self._shortcuts_box = box
+
+    def _about(self) -> None:
+        from lbcore import __version__
+
+        QMessageBox.about(self, "About lbviewer",
+                          f"lbviewer {__version__}: Laplace–Beltrami shape analysis of the "
+                          "cornea (model, curvature, eigenbasis, spectra and shape-DNA).")
 
     # -- cameras ----------------------------------------------------------------------
     def _link_cameras(self) -> None:
@@ -268,7 +337,14 @@ class MainWindow(QMainWindow):
                 v.request_render(quick=True)
 
     def reset_camera(self) -> None:
-        """Frame the surface again, in the current 3-D or top view."""
+        """Back to the oblique 3-D view (leaving the top view), the surface framed."""
+        if self.top_view:
+            self.top_action.setChecked(False)  # set_top_view(False) frames it
+            return
+        self._frame()
+
+    def _frame(self) -> None:
+        """Frame the surface in the current 3-D or top view."""
         p = self.views[0].plotter
         top = self.top_view
 
@@ -289,7 +365,9 @@ class MainWindow(QMainWindow):
     def set_top_view(self, on: bool) -> None:
         """Switch between a 3-D view and a map seen from +z."""
         self.top_view = bool(on)
-        self.reset_camera()
+        with signals_blocked(self.top_action):
+            self.top_action.setChecked(self.top_view)
+        self._frame()
 
     def _lock_toggled(self, on: bool) -> None:
         self.lock_ranges = bool(on)
@@ -315,8 +393,10 @@ class MainWindow(QMainWindow):
         except ValueError as exc:
             self.controls.show_error(str(exc))
             self.statusBar().showMessage(f"invalid: {exc} — showing the last valid result")
+            self._mark_stale(True)
             return
         self.controls.show_error("")
+        self._mark_stale(False)
         if (self.shown is not None and st.geometry_key() == self.shown.geometry_key()
                 and st.kmax == self.shown.kmax and self.eigenbasis is not None):
             self.shown = st
@@ -324,11 +404,27 @@ class MainWindow(QMainWindow):
             return
         self.pending = st
         self.runner.submit(st)
+        self.progress.setValue(0)
+        self.progress.show()
+
+    def _mark_stale(self, on: bool) -> None:
+        """Mark the views as showing the last valid surface (the controls' is invalid)."""
+        if on == self.stale:
+            return
+        self.stale = on
+        for v in self.views:
+            v.set_stale(on)
 
     def _stage(self, text: str) -> None:
         self.statusBar().showMessage(f"computing: {text}…")
+        for start, share in _PROGRESS_BEFORE_SOLVE.items():
+            if text.startswith(start):
+                self.progress.setValue(max(self.progress.value(), share))
+        if text.startswith("eigensolve"):
+            self.progress.setValue(max(self.progress.value(), 30))
 
     def _failed(self, text: str) -> None:
+        self.progress.hide()
         self.controls.show_error(text)
         self.statusBar().showMessage(f"failed: {text} — showing the last valid result")
 
@@ -347,26 +443,34 @@ class MainWindow(QMainWindow):
                                        self.surface.vertices[:, 2],
                                        robust_range(self.surface.vertices[:, 2]), self._coarse)
             if self.shown is None:
-                self.reset_camera()
+                self._frame()
+            self.progress.setValue(max(self.progress.value(), 5))
         elif kind == "curvature":
             self.curvature = payload
             self.shown = self.pending
             self._show_fields()
+            self._refresh_readout()
+            self.progress.setValue(max(self.progress.value(), 20))
         elif kind == "eigen":
             ops, self.eigenbasis, extra = payload
             if ops is not None:
                 self.operators = ops
             self.eigensolves += 1
             # The engine projected the basis (each projection reads all of it).
-            self._coords, self._coefficients = extra.coords, extra.coefficients
-            self._truncation = Truncation(self.eigenbasis.vectors, self._coords, extra.k,
-                                          extra.reconstruction)
+            shown = extra.projections
+            self._coords, self._coefficients = shown.coords, shown.coefficients
+            self._truncation = shown.truncation(self.eigenbasis.vectors)
             self._show_reconstruction()
             self.turns.add("spectrum", self._show_spectrum)
+            if extra.target:
+                self.progress.setValue(max(self.progress.value(),
+                                           30 + int(70 * self.eigenbasis.k / extra.target)))
         elif kind == "done":
             # After the renders and the redraw still waiting: ``computed`` means shown.
             gen = self.runner.generation
-            self.turns.add("done", lambda seconds=payload, gen=gen: self._done(seconds, gen))
+            self.engine_solves = payload.solves
+            self.turns.add("done", lambda seconds=payload.seconds, gen=gen:
+                           self._done(seconds, gen))
 
     def _done(self, seconds: float, generation: int) -> None:
         if (generation != self.runner.generation or self.eigenbasis is None
@@ -382,6 +486,8 @@ class MainWindow(QMainWindow):
             # Frozen, they are left out of every later collection.
             gc.freeze()
             self._gc_frozen = True
+        self.progress.setValue(100)
+        self.progress.hide()
         self.statusBar().showMessage(
             f"ready: {self.surface.n_vertices:,} vertices, {self.eigenbasis.k} modes, "
             f"{self.curvature.method}, {seconds:.1f} s")
@@ -516,9 +622,22 @@ class MainWindow(QMainWindow):
         self.reference = None
         self.spectrum.show_distance("shape-DNA distance: pin a reference")
 
+    def _refresh_readout(self) -> None:
+        """The mouse readout of the same vertex, on the new surface (cleared if it has gone)."""
+        if self._readout is None:
+            return
+        if self._readout < self.surface.n_vertices:
+            self._picked(self._readout)
+        else:
+            self._readout = None
+            self.info.setText("")
+
     def _picked(self, idx: int) -> None:
         if self.surface is None or self.curvature is None:
             return
+        if len(self.curvature.gaussian) != self.surface.n_vertices:
+            return  # a new mesh's surface, its curvature still on its way
+        self._readout = idx
         p = self.surface.vertices[idx]
         self.info.setText(
             f"vertex {idx}: ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.4f}) mm   "
@@ -548,7 +667,8 @@ class MainWindow(QMainWindow):
         camera = self.views[0].run(lambda: {
             "position": list(cam.position), "focal_point": list(cam.focal_point),
             "view_up": list(cam.up)})
-        return {"top_view": self.top_view, "lock_ranges": self.lock_ranges, "camera": camera}
+        return {"top_view": self.top_view, "lock_ranges": self.lock_ranges, "camera": camera,
+                "preset": self.controls.preset.currentText()}
 
     def save_session(self, path: str | Path) -> None:
         """Write the session (raises ``ValueError`` with a message if it cannot)."""
@@ -562,6 +682,7 @@ class MainWindow(QMainWindow):
         state, view = load_session(path)
         self.base = state
         self.controls.set_state(state)
+        self._set_preset_box(state, view.get("preset"))
         self.top_action.setChecked(bool(view.get("top_view", False)))
         self.lock_action.setChecked(bool(view.get("lock_ranges", False)))
         cam = view.get("camera")
@@ -581,6 +702,17 @@ class MainWindow(QMainWindow):
                 for v in self.views:
                     v.request_render()
         self.request()
+
+    def _set_preset_box(self, state: ViewerState, named: object = None) -> None:
+        """Show the session's preset: the one it names, else the one its surface matches."""
+        box = self.controls.preset
+        if isinstance(named, str) and named in VIEWER_PRESETS:
+            box.setCurrentIndex(box.findText(named))
+            return
+        for name, fields_ in VIEWER_PRESETS.items():
+            if all(getattr(state, key) == value for key, value in fields_.items()):
+                box.setCurrentIndex(box.findText(name))
+                return
 
     def _ask(self, fn, path: str) -> None:
         try:
@@ -608,17 +740,34 @@ class MainWindow(QMainWindow):
         if path:
             what = "all" if dlg.what.currentIndex() == 0 else "active"
             self._ask(lambda p: self.export_views(p, what, dlg.scale.value(),
-                                                  dlg.transparent.isChecked()), path)
+                                                  dlg.transparent.isChecked(),
+                                                  dlg.caption.isChecked()), path)
+
+    def caption(self) -> str:
+        """What the views show, in one line (an exported picture's caption)."""
+        if self.shown is None or self.surface is None:
+            return ""
+        k = min(self.shown.k, self.eigenbasis.k) if self.eigenbasis is not None else 0
+        return caption_text(self.shown, self.surface.n_vertices, k)
 
     def export_views(self, path: str | Path, what: str = "all", scale: int = 1,
-                     transparent: bool = False) -> Path:
+                     transparent: bool = False, caption: bool = False) -> Path:
         """Save the active view or a 2×2 composite of all views as PNG.
+
+        ``caption`` adds a strip below the picture naming the surface, the density,
+        the noise and k (:meth:`caption`). The status bar confirms the export.
 
         Raises
         ------
         ValueError
             If the file cannot be written.
         """
+        out = _save_png(self._export_image(what, scale, transparent, caption), path)
+        self.statusBar().showMessage(f"exported {out}", 10_000)
+        return out
+
+    def _export_image(self, what: str, scale: int, transparent: bool,
+                      caption: bool) -> np.ndarray:
         self.turns.flush()
         if what == "active":
             img = self.views[self.active_view].image(scale, transparent)
@@ -633,7 +782,11 @@ class MainWindow(QMainWindow):
             for i, t in enumerate(tiles):
                 r, q = divmod(i, 2)
                 img[r * h:r * h + t.shape[0], q * w:q * w + t.shape[1]] = t
-        return _save_png(img, path)
+        if caption:
+            titles = ([self.views[self.active_view].title.text()] if what == "active"
+                      else [v.title.text() for v in self.views])
+            img = _with_caption(img, [self.caption(), *titles], scale)
+        return img
 
     def save_window_png(self, path: str | Path) -> Path:
         """A PNG of the whole window, the 3-D views painted from their renders.
@@ -673,6 +826,8 @@ class MainWindow(QMainWindow):
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt's name
         """Stop the worker and close the render windows before the window goes."""
         self.runner.wait(500)
+        # Let go of the engine's shared memory (the eigenbasis is mapped from it).
+        self.eigenbasis = self.operators = self._truncation = None
         self.turns.clear()
         for v in self.views:
             v.close_view()
@@ -686,3 +841,25 @@ def _save_png(img: np.ndarray, path: str | Path) -> Path:
     except (OSError, ValueError) as exc:
         raise ValueError(f"cannot write {path}: {exc}") from None
     return path
+
+
+def _with_caption(img: np.ndarray, lines: list[str], scale: int = 1) -> np.ndarray:
+    """``img`` with a white strip below it holding ``lines`` of text, shape (h + s, w, c)."""
+    from PIL import ImageDraw, ImageFont
+
+    size = 14 * scale
+    try:
+        font = ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: one bitmap size
+        font = ImageFont.load_default()
+    pad = 6 * scale
+    strip_h = pad * 2 + len(lines) * (size + 4 * scale)
+    mode = "RGBA" if img.shape[2] == 4 else "RGB"
+    page = Image.new(mode, (img.shape[1], img.shape[0] + strip_h),
+                     (255, 255, 255, 255) if mode == "RGBA" else (255, 255, 255))
+    page.paste(Image.fromarray(img), (0, 0))
+    draw = ImageDraw.Draw(page)
+    for i, line in enumerate(lines):
+        draw.text((pad, img.shape[0] + pad + i * (size + 4 * scale)), line, fill=(0, 0, 0),
+                  font=font)
+    return np.asarray(page)

@@ -6,14 +6,20 @@ the data flow is a pure function of its inputs::
     settings ─> build_surface ─> estimate (curvature) ─> assemble (C, B)
              ─> solve_eigenbasis ─> Analysis.reconstruction(k), spectra, shape-DNA
 
-``analyze`` runs them all; the viewer runs the stages one by one (and reruns
-only what changed) and the CLI calls ``analyze``.
+The order is written once, in :func:`stages`: a generator that yields each
+stage's result as it comes (and, optionally, partial eigenbases while the solve
+goes on), checks a stop flag between stages, and can project every basis for a
+display. ``analyze`` runs it to the end; the viewer's engine process
+(:mod:`app.engine`) forwards each stage to the window as it arrives.
 """
 
 from __future__ import annotations
 
 import logging
+import queue
+import threading
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -21,16 +27,28 @@ from pathlib import Path
 import numpy as np
 
 from .curvature import DEFAULT_METHOD, CurvatureEstimate, estimate_curvature, relative_rms
-from .eigen import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
+from .eigen import DEFAULT_SOLVER, Cancelled, Eigenbasis, solve_eigenbasis
+from .fields import FIELDS, field_values
 from .model import PRESETS, CorneaParams
 from .operators import Operators, assemble
-from .spectral import DNA_BANDWIDTH, dna_distance, project, reconstruct, shape_dna
+from .spectral import (
+    DNA_BANDWIDTH,
+    Projections,
+    dna_distance,
+    project,
+    projections,
+    reconstruct,
+    shape_dna,
+)
 from .surface import Surface, euler_rotation, model_surface, moved, scaled
 
 __all__ = [
     "Settings",
     "Analysis",
     "FIELDS",
+    "STAGES",
+    "Stage",
+    "stages",
     "build_surface",
     "analyze",
     "field_shape_dna",
@@ -40,13 +58,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-#: Scalar fields with a spectrum: short name -> per-vertex array name.
-FIELDS: dict[str, str] = {
-    "gaussian": "gaussian_curvature",
-    "mean": "mean_curvature",
-    "thickness": "thickness",
-}
 
 #: Curvature errors are measured over vertices with r below this, mm (the paper's rim is noisy).
 ERROR_RADIUS = 4.5
@@ -82,6 +93,8 @@ class Settings:
     boundary : {"neumann", "dirichlet"}
     solver : str
         Eigensolver name.
+    workers : int or None
+        Threads of the eigensolver (``None``: every core this process may use).
     """
 
     params: CorneaParams = field(default_factory=lambda: PRESETS["A"])
@@ -97,6 +110,7 @@ class Settings:
     curvature_options: tuple[tuple[str, float], ...] = ()
     boundary: str = "neumann"
     solver: str = DEFAULT_SOLVER
+    workers: int | None = None
 
     def with_changes(self, **changes: object) -> Settings:
         """A copy with some fields replaced."""
@@ -112,26 +126,6 @@ def build_surface(settings: Settings) -> Surface:
     if settings.scale != 1.0:
         surf = scaled(surf, settings.scale)
     return surf
-
-
-def field_values(surface: Surface, curvature: CurvatureEstimate, name: str) -> np.ndarray:
-    """A per-vertex field, shape (n,), by short (``gaussian``) or full name.
-
-    Curvature comes from the estimate, anything else from the surface's fields.
-
-    Raises
-    ------
-    ValueError
-        For an unknown name.
-    """
-    full = FIELDS.get(name, name)
-    if full == "gaussian_curvature":
-        return curvature.gaussian
-    if full == "mean_curvature":
-        return curvature.mean
-    if full in surface.fields:
-        return surface.fields[full]
-    raise ValueError(f"unknown field {name!r}; allowed: {', '.join(FIELDS)}")
 
 
 def field_shape_dna(
@@ -246,8 +240,180 @@ class Analysis:
         np.savez(path, **arrays)
 
 
+#: The stages of an analysis in the order :func:`stages` runs them.
+STAGES: tuple[str, ...] = ("surface", "curvature", "operators", "eigenbasis")
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One item of :func:`stages`.
+
+    Attributes
+    ----------
+    kind : str
+        ``step`` (``value``: what is computed next, a phrase for a status line),
+        one of :data:`STAGES` (``value``: that stage's result: a
+        :class:`~lbcore.surface.Surface`, a
+        :class:`~lbcore.curvature.CurvatureEstimate`, an
+        :class:`~lbcore.operators.Operators`, an :class:`~lbcore.eigen.Eigenbasis`),
+        ``partial`` (``value``: an eigenbasis of the first modes that have
+        converged, while the solve goes on) or ``done`` (``value``: seconds per
+        stage, the keys of :attr:`Analysis.timings`).
+    value : object
+    projections : Projections or None
+        For ``partial`` and ``eigenbasis`` when asked for (``project_k``).
+    target : int
+        For ``partial`` and ``eigenbasis``: the modes the solve is after
+        (``value.k`` of them have converged).
+    """
+
+    kind: str
+    value: object
+    projections: Projections | None = None
+    target: int = 0
+
+
+def stages(settings: Settings, *, progressive: bool = False,
+           stop: Callable[[], bool] | None = None,
+           allocate: Callable[[tuple[int, int]], np.ndarray] | None = None,
+           project_k: int | None = None, clamp_k: bool = False) -> Iterator[Stage]:
+    """The analysis of ``settings``, stage by stage.
+
+    Parameters
+    ----------
+    settings : Settings
+    progressive : bool
+        Also yield ``partial`` eigenbases as their modes converge (the solve then
+        runs on a thread of its own; closing the generator stops it within a block
+        of solves).
+    stop : callable, optional
+        Polled between stages and by the eigensolver; True ends the analysis with
+        :class:`lbcore.eigen.Cancelled`.
+    allocate : callable, optional
+        Where the eigensolver writes the eigenvectors (see :func:`solve_eigenbasis`).
+    project_k : int, optional
+        Project every eigenbasis (coordinates and each field of :data:`FIELDS`) and
+        reconstruct with this many modes: :attr:`Stage.projections`.
+    clamp_k : bool
+        Ask for at most ``n_vertices − 1`` modes instead of failing on a small mesh.
+
+    Yields
+    ------
+    Stage
+        ``step`` before each of :data:`STAGES`, then its result; ``done`` last.
+
+    Raises
+    ------
+    ValueError
+        For an invalid setting (a ``k`` the mesh cannot have, with ``clamp_k`` off).
+    lbcore.eigen.Cancelled
+        When ``stop`` said so.
+
+    Notes
+    -----
+    The seconds of ``done`` are wall-clock times between yields, so they include
+    any time the consumer spends between two stages.
+    """
+    s = settings
+    timings: dict[str, float] = {}
+    t0 = clock = time.perf_counter()
+
+    def lap(name: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        timings[name] = now - clock
+        clock = now
+
+    def check() -> None:
+        if stop is not None and stop():
+            raise Cancelled("the analysis was stopped")
+
+    yield Stage("step", "building the surface")
+    surf = build_surface(s)
+    k = min(s.k, surf.n_vertices - 1) if clamp_k else s.k
+    if not isinstance(k, (int, np.integer)) or not 1 <= k < surf.n_vertices:
+        raise ValueError(
+            f"k must be an integer from 1 to {surf.n_vertices - 1} "
+            f"(fewer than the {surf.n_vertices} vertices), got {s.k!r}"
+        )
+    lap("mesh")
+    yield Stage("surface", surf)
+    check()
+    yield Stage("step", f"curvature ({s.curvature})")
+    curv = estimate_curvature(surf.vertices, surf.faces, s.curvature, **dict(s.curvature_options))
+    lap("curvature")
+    yield Stage("curvature", curv)
+    check()
+    yield Stage("step", "assembling C and B")
+    ops = assemble(surf.vertices, surf.faces, s.boundary)
+    lap("operators")
+    yield Stage("operators", ops)
+    check()
+    yield Stage("step", f"eigensolve: {k} modes of {surf.n_vertices:,} vertices")
+    fields = None
+    if project_k is not None:
+        fields = {name: field_values(surf, curv, name) for name in FIELDS}
+    for basis, final in _eigenbases(ops, int(k), s, progressive, stop, allocate):
+        extra = (None if fields is None else
+                 projections(basis.vectors, ops.mass, surf.vertices, fields, project_k))
+        yield Stage("eigenbasis" if final else "partial", basis, extra, int(k))
+    lap("eigensolve")
+    timings["total"] = time.perf_counter() - t0
+    log.info("analysis of %d vertices, k=%d in %.2f s", surf.n_vertices, k, timings["total"])
+    yield Stage("done", timings)
+
+
+def _eigenbases(ops: Operators, k: int, s: Settings, progressive: bool,
+                stop: Callable[[], bool] | None,
+                allocate: Callable[[tuple[int, int]], np.ndarray] | None,
+                ) -> Iterator[tuple[Eigenbasis, bool]]:
+    """``(basis, final)``: partial bases as their modes converge (if ``progressive``), then all.
+
+    Progressively, the solve runs in a thread so that partial bases can be yielded
+    while it goes on; abandoning the generator stops the solve within a block of
+    solves, so that it does not compete with whatever comes next.
+    """
+    if not progressive:
+        yield solve_eigenbasis(ops, k, s.solver, seed=s.seed, stop=stop, allocate=allocate,
+                               workers=s.workers), True
+        return
+    found: queue.Queue = queue.Queue()
+    cancel = threading.Event()
+    outcome: dict[str, object] = {}
+
+    def halted() -> bool:
+        return cancel.is_set() or (stop is not None and stop())
+
+    def progress(partial: Eigenbasis) -> None:
+        if cancel.is_set():
+            raise Cancelled("abandoned")
+        found.put(partial)
+
+    def run() -> None:
+        try:
+            outcome["basis"] = solve_eigenbasis(ops, k, s.solver, seed=s.seed, progress=progress,
+                                                stop=halted, allocate=allocate,
+                                                workers=s.workers)
+        except Exception as exc:  # noqa: BLE001 - handed to the generator, re-raised there
+            outcome["error"] = exc
+        finally:
+            found.put(None)
+
+    thread = threading.Thread(target=run, name="eigensolve", daemon=True)
+    thread.start()
+    try:
+        while (partial := found.get()) is not None:
+            yield partial, False
+    finally:
+        cancel.set()
+    thread.join()
+    if "error" in outcome:
+        raise outcome["error"]  # type: ignore[misc]
+    yield outcome["basis"], True  # type: ignore[misc]
+
+
 def analyze(settings: Settings | None = None, **changes: object) -> Analysis:
-    """Run the whole pipeline.
+    """Run the whole pipeline (:func:`stages`) to the end.
 
     Parameters
     ----------
@@ -268,24 +434,12 @@ def analyze(settings: Settings | None = None, **changes: object) -> Analysis:
     s = settings or Settings()
     if changes:
         s = replace(s, **changes)
-    t0 = time.perf_counter()
-    surf = build_surface(s)
-    if not isinstance(s.k, (int, np.integer)) or not 1 <= s.k < surf.n_vertices:
-        raise ValueError(
-            f"k must be an integer from 1 to {surf.n_vertices - 1} "
-            f"(fewer than the {surf.n_vertices} vertices), got {s.k!r}"
-        )
-    t1 = time.perf_counter()
-    curv = estimate_curvature(surf.vertices, surf.faces, s.curvature, **dict(s.curvature_options))
-    t2 = time.perf_counter()
-    ops = assemble(surf.vertices, surf.faces, s.boundary)
-    t3 = time.perf_counter()
-    eig = solve_eigenbasis(ops, s.k, s.solver, seed=s.seed)
-    t4 = time.perf_counter()
-    timings = {"mesh": t1 - t0, "curvature": t2 - t1, "operators": t3 - t2,
-               "eigensolve": t4 - t3, "total": t4 - t0}
-    log.info("analysis of %d vertices, k=%d in %.2f s", surf.n_vertices, s.k, timings["total"])
-    return Analysis(s, surf, curv, ops, eig, timings)
+    results: dict[str, object] = {}
+    for stage in stages(s):
+        results[stage.kind] = stage.value
+    return Analysis(s, results["surface"], results["curvature"],  # type: ignore[arg-type]
+                    results["operators"], results["eigenbasis"],  # type: ignore[arg-type]
+                    results["done"])  # type: ignore[arg-type]
 
 
 def load_npz(path: str | Path) -> Analysis:

@@ -12,15 +12,21 @@ outwards), so the undeformed cornea has ``H > 0`` and ``K > 0``.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
+from importlib import resources
 
 import numpy as np
 
 __all__ = [
     "CorneaParams",
     "PRESETS",
+    "PRESET_INFO",
+    "Preset",
     "PARAM_NAMES",
+    "PARAM_INFO",
+    "Param",
     "ModelGeometry",
     "evaluate",
     "exact_curvature",
@@ -124,13 +130,94 @@ PARAM_NAMES: tuple[str, ...] = (
     "rx", "ry", "qx", "qy", "h0", "sigma_x", "sigma_y", "x0", "y0", "piston",
 )
 
-#: Named parameter sets: the paper's test A (§3) and the three stages of Fig. 5.
-PRESETS: dict[str, CorneaParams] = {
-    "A": CorneaParams(),
-    "fig5-A": CorneaParams(h0=0.264, sigma_x=0.98, sigma_y=0.98),
-    "fig5-B": CorneaParams(h0=0.332, sigma_x=1.49, sigma_y=1.49),
-    "fig5-C": CorneaParams(h0=0.4, sigma_x=2.0, sigma_y=2.0),
+@dataclass(frozen=True)
+class Param:
+    """How a model parameter is shown: label, unit and the range a slider offers.
+
+    Attributes
+    ----------
+    label : str
+        ``Rx``, ``σx``, …
+    unit : str
+        ``mm`` or ``""`` (dimensionless).
+    low, high : float
+        The range a slider offers (the model accepts more; its own checks are
+        :meth:`CorneaParams.validate`).
+    step : float
+        The slider's step.
+    """
+
+    label: str
+    unit: str
+    low: float
+    high: float
+    step: float
+
+
+#: The parameters a viewer offers, by name, in display order.
+PARAM_INFO: dict[str, Param] = {
+    "rx": Param("Rx", "mm", 6.0, 10.0, 0.01),
+    "ry": Param("Ry", "mm", 6.0, 10.0, 0.01),
+    "qx": Param("Qx", "", -1.0, 1.0, 0.01),
+    "qy": Param("Qy", "", -1.0, 1.0, 0.01),
+    "h0": Param("h0", "mm", -0.3, 0.45, 0.001),
+    "sigma_x": Param("σx", "mm", 0.1, 3.0, 0.01),
+    "sigma_y": Param("σy", "mm", 0.1, 3.0, 0.01),
+    "x0": Param("x0", "mm", -4.0, 4.0, 0.01),
+    "y0": Param("y0", "mm", -4.0, 4.0, 0.01),
 }
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named surface of the paper: model parameters, and for Fig. 6 a motion or a scaling.
+
+    Attributes
+    ----------
+    name : str
+        As commands, sessions and the viewer spell it (``fig5-A``).
+    description : str
+    params : CorneaParams
+    rotate : tuple of float
+        Euler angles about x, y, z, degrees.
+    translate : tuple of float
+        mm.
+    scale : float
+    """
+
+    name: str
+    description: str
+    params: CorneaParams
+    rotate: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    translate: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    scale: float = 1.0
+
+    @property
+    def moves(self) -> bool:
+        """Whether the preset moves or scales the model surface."""
+        return any(self.rotate) or any(self.translate) or self.scale != 1.0
+
+
+def _read_presets() -> dict[str, Preset]:
+    """The presets of ``resources/presets.json``."""
+    text = resources.files("resources").joinpath("presets.json").read_text(encoding="utf-8")
+    doc = json.loads(text)
+    out = {}
+    for name, entry in doc["presets"].items():
+        rotate = tuple(float(v) for v in entry.get("rotate", (0.0, 0.0, 0.0)))
+        translate = tuple(float(v) for v in entry.get("translate", (0.0, 0.0, 0.0)))
+        out[name] = Preset(name, entry["description"], CorneaParams(**entry.get("params", {})),
+                           rotate, translate, float(entry.get("scale", 1.0)))  # type: ignore[arg-type]
+    return out
+
+
+#: Every preset of ``resources/presets.json``, by name: the paper's test A (§3), the
+#: three stages of Fig. 5, and Fig. 6's moved (B) and scaled (C) test A.
+PRESET_INFO: dict[str, Preset] = _read_presets()
+
+#: The model parameters of the presets that do not move or scale the surface.
+PRESETS: dict[str, CorneaParams] = {name: p.params for name, p in PRESET_INFO.items()
+                                    if not p.moves}
 
 
 @dataclass(frozen=True)

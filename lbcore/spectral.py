@@ -8,11 +8,16 @@ formula for Euclidean-orthonormal ``T``; with a mass matrix it is not.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 __all__ = [
     "project",
     "reconstruct",
+    "Truncation",
+    "Projections",
+    "projections",
     "spectrum",
     "shape_dna",
     "shape_dna_length",
@@ -68,6 +73,112 @@ def reconstruct(vectors: np.ndarray, coefficients: np.ndarray, k: int) -> np.nda
     if not isinstance(k, (int, np.integer)) or not 1 <= k <= kmax:
         raise ValueError(f"k must be an integer from 1 to {kmax} (the computed modes), got {k!r}")
     return vectors[:, :k] @ coefficients[:k]
+
+
+class Truncation:
+    """The reconstruction ``Σ_{i<k} φ_i ĉ_i`` for any k, updated from the previous one.
+
+    Moving k by a few modes adds or removes just those modes instead of summing
+    all k again: a k change reads ``|Δk|`` columns of the eigenvectors, not ``k``
+    (at 45,225 vertices and k = 300, 20 ms of memory traffic otherwise).
+
+    Parameters
+    ----------
+    vectors : ndarray, shape (n_vertices, K)
+        Eigenvectors.
+    coefficients : ndarray, shape (K, c)
+        The coefficients of what is rebuilt (``c = 3`` for the vertex coordinates).
+    k : int
+        The mode count of ``value``, if one is given.
+    value : ndarray, shape (n_vertices, c), optional
+        The reconstruction with ``k`` modes, already computed.
+    """
+
+    def __init__(self, vectors: np.ndarray, coefficients: np.ndarray, k: int = 0,
+                 value: np.ndarray | None = None) -> None:
+        self.vectors = vectors
+        self.coefficients = coefficients
+        self.k = int(k) if value is not None else 0
+        self.value = (np.zeros((vectors.shape[0], coefficients.shape[1])) if value is None
+                      else value)
+
+    def __call__(self, k: int) -> np.ndarray:
+        """The reconstruction with the first ``k`` modes, shape (n_vertices, c).
+
+        Raises
+        ------
+        ValueError
+            For ``k`` outside 1 … K.
+        """
+        kmax = self.vectors.shape[1]
+        if not isinstance(k, (int, np.integer)) or not 1 <= k <= kmax:
+            raise ValueError(f"k must be an integer from 1 to {kmax} (the computed modes), "
+                             f"got {k!r}")
+        k = int(k)
+        if abs(k - self.k) >= k:  # summing afresh reads less
+            self.value = reconstruct(self.vectors, self.coefficients, k)
+        elif k > self.k:
+            self.value = self.value + self.vectors[:, self.k:k] @ self.coefficients[self.k:k]
+        elif k < self.k:
+            self.value = self.value - self.vectors[:, k:self.k] @ self.coefficients[k:self.k]
+        self.k = k
+        return self.value
+
+
+@dataclass(frozen=True)
+class Projections:
+    """An eigenbasis's projections of a surface: what a display needs besides the eigenpairs.
+
+    Each of these reads the whole basis (45,225 × 300 doubles, 108 MB); the
+    viewer has them computed in its engine process, not on its GUI thread.
+
+    Attributes
+    ----------
+    coords : ndarray, shape (K, 3)
+        ``Φᵀ B V``: the vertex coordinates' coefficients, mm².
+    coefficients : dict of str to ndarray, shape (K,)
+        ``Φᵀ B f`` of each field.
+    k : int
+        The mode count of ``reconstruction``.
+    reconstruction : ndarray, shape (n_vertices, 3)
+        The vertices rebuilt from the first ``k`` modes, mm.
+    """
+
+    coords: np.ndarray
+    coefficients: dict[str, np.ndarray]
+    k: int
+    reconstruction: np.ndarray
+
+    def truncation(self, vectors: np.ndarray) -> Truncation:
+        """A :class:`Truncation` of the coordinates that starts from ``reconstruction``."""
+        return Truncation(vectors, self.coords, self.k, self.reconstruction)
+
+
+def projections(vectors: np.ndarray, mass: np.ndarray, vertices: np.ndarray,
+                fields: dict[str, np.ndarray], k: int) -> Projections:
+    """The :class:`Projections` of a basis, reading it once.
+
+    Parameters
+    ----------
+    vectors : ndarray, shape (n, K)
+        B-orthonormal eigenvectors.
+    mass : ndarray, shape (n,)
+        Lumped vertex areas, mm².
+    vertices : ndarray, shape (n, 3)
+        mm.
+    fields : dict of str to ndarray, shape (n,)
+        The fields whose spectra are wanted.
+    k : int
+        Modes in the reconstruction (clipped to 1 … K).
+    """
+    names = list(fields)
+    # One product for the coordinates and every field: the basis is read once.
+    columns = np.column_stack([vertices] + [fields[name] for name in names])
+    both = project(vectors, mass, columns)
+    coords = np.ascontiguousarray(both[:, :3])
+    coefficients = {name: np.ascontiguousarray(both[:, 3 + i]) for i, name in enumerate(names)}
+    k = max(1, min(int(k), vectors.shape[1]))
+    return Projections(coords, coefficients, k, reconstruct(vectors, coords, k))
 
 
 def spectrum(vectors: np.ndarray, mass: np.ndarray, field: np.ndarray) -> np.ndarray:

@@ -258,13 +258,31 @@ def test_the_top_cut_model_lands_near_the_count():
 def test_figure_workers_share_the_cores(monkeypatch):
     from lbcore.paper import figures
 
-    monkeypatch.setattr(slicing, "default_workers", None)
     monkeypatch.setattr(slicing, "cores", lambda: 8)
     assert slicing._workers(None) == 8 and slicing._workers(3) == 3
-    figures._share_cores(3)  # what each of 3 figure processes runs first
-    assert slicing.default_workers == 2 and slicing._workers(None) == 2
-    figures._share_cores(20)
-    assert slicing._workers(None) == 1
+    # each of 3 figure processes gets its share in the settings it analyses, no global
+    assert figures.FigureOptions(jobs=3).settings(k=5).workers == 2
+    assert figures.FigureOptions(jobs=20).settings().workers == 1
+    assert figures.FigureOptions(jobs=1).settings().workers is None
+
+
+def test_solve_passes_the_workers_to_the_slices(monkeypatch):
+    from lbcore.eigen import solve
+
+    seen = {}
+    real = slicing.sliced_eigenpairs
+
+    def spy(*args, **kwargs):
+        seen["workers"] = kwargs.get("workers")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(slicing, "sliced_eigenpairs", spy)
+    s = model_surface(PRESETS["A"], 24, None)
+    ops = assemble(s.vertices, s.faces)
+    if not slicing.available():
+        pytest.skip("no MKL: no slicing")
+    solve.solve_eigenbasis(ops, 20, "slice", workers=1)
+    assert seen["workers"] == 1
 
 
 @pytest.mark.parametrize("steps", [5, 6, 7])

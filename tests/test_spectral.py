@@ -98,3 +98,37 @@ def test_distance_is_continuous_along_the_deformation():
     # neighbours; a smooth curve's steps change gradually.
     ratio = step[1:-1] / (np.maximum(step[:-2], step[2:]) + 1e-4)
     assert ratio.max() < 3.0, ratio
+
+
+def test_truncation_adds_and_removes_modes_like_a_fresh_sum():
+    from lbcore.spectral import Truncation
+
+    rng = np.random.default_rng(4)
+    vectors, coords = rng.standard_normal((500, 80)), rng.standard_normal((80, 3))
+    t = Truncation(vectors, coords)
+    for k in [5, 7, 6, 60, 59, 80, 1, 2, 40, 80, 79]:
+        np.testing.assert_allclose(t(k), reconstruct(vectors, coords, k), atol=1e-12)
+    with pytest.raises(ValueError, match="from 1 to 80"):
+        t(81)
+    # started from a reconstruction already made, it goes on from there
+    start = reconstruct(vectors, coords, 30)
+    t = Truncation(vectors, coords, 30, start)
+    np.testing.assert_allclose(t(33), reconstruct(vectors, coords, 33), atol=1e-12)
+
+
+def test_projections_read_coordinates_and_fields_in_one_product():
+    from lbcore.spectral import projections
+
+    rng = np.random.default_rng(5)
+    vectors, mass = rng.standard_normal((300, 12)), rng.uniform(0.5, 1.5, 300)
+    vertices = rng.standard_normal((300, 3))
+    fields = {"a": rng.standard_normal(300), "b": rng.standard_normal(300)}
+    p = projections(vectors, mass, vertices, fields, 40)  # k beyond the basis: clipped
+    np.testing.assert_allclose(p.coords, project(vectors, mass, vertices), atol=1e-12)
+    for name, values in fields.items():
+        np.testing.assert_allclose(p.coefficients[name], project(vectors, mass, values),
+                                   atol=1e-12)
+    assert p.k == 12
+    np.testing.assert_allclose(p.reconstruction, vectors @ p.coords, atol=1e-12)
+    np.testing.assert_allclose(p.truncation(vectors)(5), reconstruct(vectors, p.coords, 5),
+                               atol=1e-12)

@@ -91,16 +91,21 @@ def test_moving_a_slider_changes_the_view_where_the_bump_is(window, qtbot):
 
 
 def test_k_change_reuses_the_eigenbasis(window, qtbot, monkeypatch):
-    import lbcore.eigen.solve as es
+    import lbcore.analysis
+    import lbcore.eigen.solve
 
-    calls = []
-    monkeypatch.setattr(es, "solve_eigenbasis", lambda *a, **k: calls.append(a))
-    solves = window.eigensolves
+    def no_solve(*args, **kwargs):
+        raise AssertionError("a k change solved in the window's process")
+
+    for module in (lbcore.analysis, lbcore.eigen.solve):
+        monkeypatch.setattr(module, "solve_eigenbasis", no_solve)
+    solves, generation = window.engine_solves, window.runner.generation
+    assert solves >= 1  # the engine counts the solves it has started
     before = window.views[3].image().astype(float)
     window.controls.k.setValue(5)
     qtbot.wait(50)
     after = window.views[3].image().astype(float)
-    assert calls == [] and window.eigensolves == solves
+    assert window.runner.generation == generation  # nothing went to the engine
     assert window.shown.k == 5
     rec = window.views[3].actor.mapper.dataset.points
     expected = window.eigenbasis.vectors[:, :5] @ window._coords[:5]
@@ -108,33 +113,46 @@ def test_k_change_reuses_the_eigenbasis(window, qtbot, monkeypatch):
     assert np.abs(after - before).mean() > 1
     assert "k = 5" in window.views[3].title.text()
     assert window.spectrum.marker_position == pytest.approx(4.5)
-
-
-def test_superseded_results_are_dropped(window, qtbot):
-    r = window.runner
-    dropped = r.dropped
-    first = replace(SMALL, params=SMALL.params.with_values(h0=0.1))
-    last = replace(SMALL, params=SMALL.params.with_values(h0=0.3))
-    window.pending = first
-    r.submit(first)
+    # a geometry change is exactly one more solve in the engine: the k change made none
     with qtbot.waitSignal(window.computed, timeout=120_000):
-        window.pending = last
-        r.submit(last)
-    qtbot.waitUntil(lambda: not r.busy, timeout=60_000)
-    qtbot.wait(200)
-    assert window.shown.params.h0 == pytest.approx(0.3)
-    assert window.surface.params.h0 == pytest.approx(0.3)
-    # a result that arrives from an older generation is dropped, the latest is shown
-    from app.worker import Runner
+        window.controls.sliders["h0"].setValue(0.25)
+    assert window.engine_solves == solves + 1
 
-    runner = Runner(sync=True)
-    runner.generation = 5
-    seen = []
-    runner.result.connect(lambda kind, payload: seen.append((kind, payload)))
-    runner._deliver(("curvature", 4, "stale"))
-    runner._deliver(("curvature", 5, "fresh"))
-    assert seen == [("curvature", "fresh")] and runner.dropped == 1
-    assert r.dropped >= dropped
+
+def test_superseded_results_are_never_shown(window, qtbot):
+    import threading
+
+    from PySide6.QtCore import Qt
+    from superqt.utils import signals_blocked
+
+    r = window.runner
+    slider = window.controls.sliders["h0"]
+    arrived, old_surface = [], threading.Event()
+    first = r.generation + 1
+
+    def spy(item):  # on the listener thread: what the engine sends, before any filter
+        arrived.append(item[:2])
+        if item[0] == "surface" and item[1] == first:
+            old_surface.set()
+
+    r._listener.yielded.connect(spy, Qt.ConnectionType.DirectConnection)
+    shown = []
+    r.result.connect(lambda kind, p: shown.append(p.params.h0) if kind == "surface" else None)
+    with signals_blocked(slider):
+        slider.setValue(0.1)
+    window.request()
+    # the older job's surface reaches this process before the newer job is sent ...
+    assert old_surface.wait(120)
+    with signals_blocked(slider):
+        slider.setValue(0.3)
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.request()
+    assert ("surface", first) in arrived
+    # ... and is never shown: only the latest request's results reach the window
+    assert shown == [pytest.approx(0.3)]
+    assert window.surface.params.h0 == pytest.approx(0.3)
+    assert window.shown.params.h0 == pytest.approx(0.3)
+    picture_ok(window.views[0].image())
 
 
 def test_bad_parameter_shows_message_and_keeps_the_last_result(window, qtbot):
@@ -209,13 +227,28 @@ def test_top_view_and_reset_camera(window):
     assert abs(cam.direction[2]) < 0.9
 
 
+def _shared_mappings() -> int:
+    with open("/proc/self/maps") as fh:
+        return sum("lbviewer-basis" in line for line in fh)
+
+
 def test_closing_while_computing_is_clean(qtbot):
+    import gc
+
     w = MainWindow(replace(SMALL, grid=60, kmax=150))
     qtbot.addWidget(w)
     w.show()
-    qtbot.waitUntil(lambda: w.runner.busy, timeout=10_000)
+    qtbot.waitUntil(lambda: w.runner._process is not None and w.runner.busy, timeout=10_000)
+    engine = psutil.Process(w.runner._process.pid)
+    qtbot.waitUntil(lambda: w.eigensolves > 0 or "eigensolve" in
+                    w.statusBar().currentMessage(), timeout=120_000)
     w.close()
-    assert not w.runner.busy
+    # the engine process is gone, not left running or as a zombie ...
+    assert not engine.is_running() or engine.status() == psutil.STATUS_ZOMBIE
+    assert engine.pid not in [c.pid for c in psutil.Process().children(recursive=True)]
+    # ... and the window maps none of its shared memory any more
+    gc.collect()
+    assert _shared_mappings() == 0
 
 
 def test_lbviewer_screenshot_command(tmp_path):
@@ -265,40 +298,6 @@ def test_picking_a_vertex_shows_its_values(window):
     assert f"t = {window.surface.fields['thickness'][i]:.4f} mm" in text
 
 
-def test_first_modes_arrive_before_the_full_basis():
-    from app.engine import Job, pipeline
-
-    st = replace(SMALL, grid=40, kmax=150)
-    items = [(kind, payload) for kind, _, payload in pipeline(Job(1, st))]
-    bases = [payload[1] for kind, payload in items if kind == "eigen"]
-    ops = [payload[0] for kind, payload in items if kind == "eigen"]
-    assert ops[0] is not None and all(o is None for o in ops[1:])
-    assert len(bases) >= 2 and bases[-1].k == 150
-    assert all(b.k < 150 for b in bases[:-1])
-    for partial in bases[:-1]:  # each partial basis is the start of the full one
-        np.testing.assert_allclose(partial.values, bases[-1].values[:partial.k], rtol=1e-9)
-        assert partial.max_residual <= 1e-6
-    assert [kind for kind, _ in items if kind not in ("stage", "eigen")] == [
-        "surface", "curvature", "done"]
-    # the engine projects each basis for the window: coordinates, fields, and the
-    # reconstruction at the state's k
-    from lbcore.analysis import field_values
-    from lbcore.spectral import project, reconstruct
-
-    surface = next(p for kind, p in items if kind == "surface")
-    curvature = next(p for kind, p in items if kind == "curvature")
-    mass = ops[0].mass
-    for _, basis, extra in (p for k, p in items if k == "eigen"):
-        np.testing.assert_allclose(extra.coords, project(basis.vectors, mass, surface.vertices),
-                                   atol=1e-12)
-        for name in ("gaussian", "mean", "thickness"):
-            np.testing.assert_allclose(extra.coefficients[name], project(
-                basis.vectors, mass, field_values(surface, curvature, name)), atol=1e-12)
-        assert extra.k == min(st.k, basis.k)
-        np.testing.assert_allclose(extra.reconstruction,
-                                   reconstruct(basis.vectors, extra.coords, extra.k), atol=1e-12)
-
-
 def test_turn_queue_runs_one_task_per_turn_latest_per_key(qtbot):
     from app.turns import TurnQueue
 
@@ -319,86 +318,6 @@ def test_turn_queue_runs_one_task_per_turn_latest_per_key(qtbot):
     q.add("e", lambda: ran.append("e"))
     q.flush()
     assert ran[-1] == "e" and len(q) == 0
-
-
-@pytest.mark.parametrize("shared", [True, False])
-@pytest.mark.parametrize("order", ["C", "F", "in shared memory"])
-def test_eigenbases_cross_to_the_window_whole(shared, order):
-    import multiprocessing as mp
-    import threading
-
-    from app import transfer
-    from lbcore.eigen import Eigenbasis
-
-    here, there = mp.Pipe()
-    rng = np.random.default_rng(1)
-    values = rng.standard_normal((5000, 9))
-    if order == "in shared memory":  # as the engine's eigensolver leaves it
-        block = transfer.SHARED.allocate((5000, 9))
-        block[...] = values
-        vectors = block[:, :7]  # a view: the basis is k of the pairs counted
-    else:
-        vectors = np.asarray(values[:, :7], order=order)
-    basis = Eigenbasis(np.arange(7.0), vectors, "block", 1e-9)
-    old = transfer.CHUNK_BYTES
-    transfer.CHUNK_BYTES = 3 * 8 * 5000  # three columns a piece
-    sent = []
-
-    class Counting:  # the sending end, counting what it sends
-        def send(self, message):
-            sent.append(message)
-            there.send(message)
-
-        def fileno(self):
-            return there.fileno()
-
-    def produce():
-        for item in [("stage", 3, "x"), ("eigen", 3, ("ops", basis, "extra")),
-                     ("done", 3, 1.5)]:
-            transfer.send_item(Counting(), item, shared=shared)
-        there.close()
-
-    sender = threading.Thread(target=produce)  # a pipe holds only ~64 KB unread
-    try:
-        sender.start()
-        got = list(transfer.receive_items(here))
-        sender.join()
-    finally:
-        transfer.CHUNK_BYTES = old
-    kinds_sent = [m[0] for m in sent]
-    if shared:  # one message, the vectors' memory shared
-        assert kinds_sent == ["stage", "eigen-fd", "done"]
-    else:
-        assert kinds_sent.count("eigen-part") == 3  # 7 columns in pieces of 3
-    kinds = [k for k, _, _ in got]
-    assert kinds == ["stage", "eigen", "done", "exit"]
-    ops, back, extra = got[1][2]
-    assert ops == "ops" and extra == "extra"
-    assert back.solver == "block" and back.max_residual == 1e-9
-    np.testing.assert_array_equal(back.vectors, values[:, :7])
-    np.testing.assert_array_equal(back.values, basis.values)
-    if shared and order == "in shared memory":  # mapped, not copied: the same pages
-        block[0, 0] = 42.0
-        assert back.vectors[0, 0] == 42.0 and not back.vectors.flags.writeable
-
-
-def test_shared_arrays_are_found_and_their_files_closed_with_them():
-    import gc
-    import os
-
-    from app.transfer import SharedArrays
-
-    shared = SharedArrays()
-    a = shared.allocate((100, 6))
-    fd, offset, size = shared.locate(a[:, 2:5])
-    assert offset == 2 * 100 * 8 and size == 100 * 6 * 8
-    assert shared.locate(np.ones((100, 6))) is None  # not one of its arrays
-    os.fstat(fd)  # open while the array lives
-    del a
-    gc.collect()
-    shared.locate(np.ones(3))  # prunes
-    with pytest.raises(OSError):
-        os.fstat(fd)
 
 
 def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
@@ -437,13 +356,17 @@ def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
     qtbot.keyClick(w, Qt.Key.Key_P)
     assert window.info.text().startswith("vertex ")
     # hovering shows the vertex under the mouse too: the one nearest the picked point
-    window.settle()  # hovers still waiting from the moves above
+    # Hovers from the moves above may still be on their way (picked on the render
+    # thread, reported through the event queue): wait for the report of this position,
+    # the vertex the same picker finds there, not just for any report.
+    here = QPointF(centre + QPoint(5, 3))
+    expected = w.vertex_at(here)
+    assert expected is not None
     window.info.setText("")
     qtbot.mouseMove(w, centre + QPoint(5, 3))
-    qtbot.waitUntil(lambda: window.info.text().startswith("vertex ") and not len(window.turns)
-                    and not any(v.busy for v in window.views), timeout=5000)
-    idx = int(window.info.text().split()[1].rstrip(":"))
-    point = w.world_point(QPointF(centre + QPoint(5, 3)))
+    qtbot.waitUntil(lambda: window.info.text().startswith(f"vertex {expected}:"), timeout=10_000)
+    idx = expected
+    point = w.world_point(here)
     nearest = int(np.argmin(np.linalg.norm(window.surface.vertices - point, axis=1)))
     assert np.linalg.norm(window.surface.vertices[idx] - point) <= (
         np.linalg.norm(window.surface.vertices[nearest] - point) + 0.2)
@@ -470,17 +393,6 @@ def test_spectrum_limits_are_rounded_outwards():
     assert _nice_floor(47.3) == 40 and _nice_floor(-3.2) == -4 and _nice_ceil(0) == 0
     for v in np.geomspace(1e-4, 1e4, 37):
         assert _nice_floor(v) <= v <= _nice_ceil(v) <= 1.5 * v
-
-
-def test_truncation_adds_and_removes_modes_like_a_fresh_sum():
-    from app.window import Truncation
-    from lbcore.spectral import reconstruct
-
-    rng = np.random.default_rng(4)
-    vectors, coords = rng.standard_normal((500, 80)), rng.standard_normal((80, 3))
-    t = Truncation(vectors, coords)
-    for k in [5, 7, 6, 60, 59, 80, 1, 2, 40, 80, 79]:
-        np.testing.assert_allclose(t(k), reconstruct(vectors, coords, k), atol=1e-12)
 
 
 def test_qt_keeps_reference_counts(qapp):

@@ -45,7 +45,7 @@ from .block_lanczos import Products, interval_lanczos
 from .factors import SymmetricFactor, upper_csr
 
 __all__ = ["PAIRS_PER_SLICE", "SliceReport", "available", "cores", "default_slices",
-           "default_workers", "sliced_eigenpairs"]
+           "sliced_eigenpairs"]
 
 log = logging.getLogger(__name__)
 
@@ -411,13 +411,9 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
-#: Threads a solve uses when not told (None: :func:`cores`). Processes that share the
-#: cores among themselves (``lbcore.paper.figures`` with ``jobs`` > 1) set their share here.
-default_workers: int | None = None
-
-
 def _workers(requested: int | None) -> int:
-    return max(1, int(requested or default_workers or cores()))
+    """The threads of a solve: ``requested``, else every core this process may use."""
+    return max(1, int(requested or cores()))
 
 
 def sliced_eigenpairs(
@@ -458,7 +454,8 @@ def sliced_eigenpairs(
         the solves of the slice that sets the pace, eigenvalues as exact, but
         the pencil residuals of the lowest pairs of a slice grow to ~1.5e-8.)
     workers : int, optional
-        Threads (default :data:`default_workers`, else the cores this process may use).
+        Threads (default: the cores this process may use; processes that share the
+        cores, such as the figure driver's, pass their share).
     progress : callable, optional
         ``progress(values, vectors, residuals)`` with the pairs of the lowest
         slices as soon as they are done, in order, but for the few next to the

@@ -130,6 +130,7 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
                      progress: Callable[[Eigenbasis], None] | None = None,
                      stop: Callable[[], bool] | None = None,
                      allocate: Callable[[tuple[int, int]], np.ndarray] | None = None,
+                     workers: int | None = None,
                      ) -> Eigenbasis:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ``.
 
@@ -154,6 +155,9 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         ``allocate(shape)`` → an uninitialised Fortran-ordered float64 array, where
         ``slice`` writes the eigenvectors (the viewer's engine gives shared memory,
         so that the window maps the basis instead of receiving a copy).
+    workers : int, optional
+        Threads of ``slice`` (default: every core this process may use). Processes
+        that share the cores among themselves pass their share.
 
     Returns
     -------
@@ -188,7 +192,8 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
             try:
                 vals, vecs, report = slicing.sliced_eigenpairs(c, m, int(k), neumann, seed=seed,
                                                                progress=partial, stop=stop,
-                                                               allocate=allocate)
+                                                               allocate=allocate,
+                                                               workers=workers)
                 log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
                 return _finish(ops, c, m, vals, vecs, used, report.residuals)
             except RuntimeError as exc:  # MKLUnavailable included

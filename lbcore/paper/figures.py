@@ -67,9 +67,15 @@ class FigureOptions:
     fig4_k: int = 100
     grids: tuple[int, ...] = (40, 80, 120)
 
+    @property
+    def workers(self) -> int | None:
+        """The eigensolver threads of each of the ``jobs`` processes (None: all the cores)."""
+        return None if self.jobs <= 1 else max(1, slicing.cores() // self.jobs)
+
     def settings(self, **changes: object) -> Settings:
         """Analysis settings for the reference surface, with changes."""
-        base = Settings(params=self.params, grid=self.grid, snr_db=self.snr_db, seed=self.seed)
+        base = Settings(params=self.params, grid=self.grid, snr_db=self.snr_db, seed=self.seed,
+                        workers=self.workers)
         return base.with_changes(**changes) if changes else base
 
 
@@ -102,11 +108,6 @@ class Progress:
                 print(f"{self.label}: {self.done}/{self.total}", file=self.stream, flush=True)
 
 
-def _share_cores(jobs: int) -> None:
-    """In each of ``jobs`` worker processes: the eigensolver's threads, a share of the cores."""
-    slicing.default_workers = max(1, slicing.cores() // jobs)
-
-
 def _map(fn: Callable, items: Sequence, jobs: int, progress: Progress) -> list:
     """``[fn(x) for x in items]``, in ``jobs`` processes, in order, counting progress."""
     if jobs <= 1 or len(items) <= 1:
@@ -115,7 +116,8 @@ def _map(fn: Callable, items: Sequence, jobs: int, progress: Progress) -> list:
             out.append(fn(item))
             progress.step()
         return out
-    with ProcessPoolExecutor(max_workers=jobs, initializer=_share_cores, initargs=(jobs,)) as pool:
+    # Each process's share of the cores travels in its Settings (FigureOptions.workers).
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = [pool.submit(fn, item) for item in items]
         out = []
         for fut in futures:
