@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 from PySide6.QtCore import QElapsedTimer, QPoint, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QIcon, QImage, QKeySequence, QPainter
+from PySide6.QtGui import QAction, QCursor, QIcon, QImage, QKeySequence, QPainter
 from PySide6.QtWidgets import (
     QApplication,
     QCheckBox,
@@ -298,7 +298,10 @@ class MainWindow(QMainWindow):
         if QApplication.activePopupWidget() is not None:
             return  # another menu is open (moving along the menu bar)
         self.menuBar().clearFocus()
-        self.views[self.active_view].widget.setFocus(Qt.FocusReason.OtherFocusReason)
+        under = QApplication.widgetAt(QCursor.pos())
+        target = next((v.widget for v in self.views if v.widget is under),
+                      self.views[self.active_view].widget)
+        target.setFocus(Qt.FocusReason.OtherFocusReason)
 
     def show_shortcuts(self) -> None:
         """The Help menu's list of keys and mouse gestures."""

@@ -51,11 +51,20 @@ def test_default_estimator_meets_the_accuracy_targets(grid, snr, bound_k, bound_
     assert ek <= bound_k and eh <= bound_h
 
 
+def _golden(name):
+    import json
+    from importlib import resources
+
+    doc = json.loads(resources.files("resources").joinpath("reference.json").read_text())
+    return doc["golden"][name]
+
+
 def test_paper_estimator_golden_values():
     s = model_surface(PRESETS["A"], 80, None)
     ek, eh = errors(s, edge_curvature(s.vertices, s.faces))
-    assert ek == pytest.approx(0.0091, abs=0.001)
-    assert eh == pytest.approx(0.0016, abs=0.0003)
+    gold = _golden("edge_curvature_test_A_20081_clean")
+    assert ek == pytest.approx(gold["gaussian_rel_rms"], abs=gold["gaussian_abs_tol"])
+    assert eh == pytest.approx(gold["mean_rel_rms"], abs=gold["mean_abs_tol"])
 
 
 def test_sign_convention_on_the_cornea():

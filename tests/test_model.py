@@ -79,3 +79,22 @@ def test_invalid_parameters_name_the_culprit(changes, words):
 def test_unknown_parameter():
     with pytest.raises(ValueError, match="unknown parameter 'rz'"):
         PRESETS["A"].with_values(rz=1.0)
+
+
+def test_presets_come_from_resources_with_one_set_of_names():
+    import json
+    from importlib import resources
+
+    from app.state import VIEWER_PRESETS
+    from lbcore.model import PRESET_INFO, PRESETS
+
+    doc = json.loads(resources.files("resources").joinpath("presets.json").read_text())
+    assert list(PRESET_INFO) == list(doc["presets"])
+    assert PRESETS["fig5-B"] == CorneaParams(h0=0.332, sigma_x=1.49, sigma_y=1.49)
+    assert PRESETS["A"] == CorneaParams()
+    # the moved and scaled surfaces of Fig. 6 are presets of the viewer, not parameter sets
+    assert "fig6-B" not in PRESETS and PRESET_INFO["fig6-B"].rotate == (45.0, 0.0, 0.0)
+    assert PRESET_INFO["fig6-C"].scale == 1.005
+    # lbviewer and lbcore: the same names
+    assert list(VIEWER_PRESETS) == list(PRESET_INFO) and set(PRESETS) <= set(VIEWER_PRESETS)
+    assert VIEWER_PRESETS["fig5-C"]["params"] is PRESETS["fig5-C"]

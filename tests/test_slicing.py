@@ -17,11 +17,38 @@ from lbcore.surface import model_surface
 pytestmark = pytest.mark.skipif(not mkl.available(), reason="Intel MKL is not installed")
 
 
+_DENSE: dict[bytes, np.ndarray] = {}
+
+
 def _dense(ops, k=None):
+    """LAPACK's eigenvalues of the pencil (the first ``k``), as a reference.
+
+    ``B`` is diagonal, so the pencil is the standard problem ``B^{-1/2} C B^{-1/2}``;
+    renumbered by reverse Cuthill–McKee its bandwidth is ~ 2 × grid, and LAPACK's
+    banded solver (``dsbevx``) finds every eigenvalue in O(n² b) instead of a full
+    ``eigh``'s O(n³) (0.5 s instead of ~20 s at 1,793 vertices on a busy machine).
+    Each pencil's spectrum is kept, keyed by its bytes.
+    """
+    import hashlib
+
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
     c, m = ops.restricted()
-    vals = sla.eigh(c.toarray(), np.diag(m), eigvals_only=True,
-                    subset_by_index=None if k is None else [0, k - 1])
-    return vals
+    c = sp.csr_matrix(c)
+    key = hashlib.sha1(b"".join(np.ascontiguousarray(a).tobytes()
+                                for a in (c.indptr, c.indices, c.data, m))).digest()
+    if key not in _DENSE:
+        d = sp.diags(1.0 / np.sqrt(m))
+        a = (d @ c @ d).tocsr()
+        order = reverse_cuthill_mckee(a, symmetric_mode=True)
+        a = a[order][:, order].tocoo()
+        width = int(np.abs(a.row - a.col).max())
+        band = np.zeros((width + 1, a.shape[0]))  # lower band storage: band[i - j, j]
+        low = a.row >= a.col
+        band[a.row[low] - a.col[low], a.col[low]] = a.data[low]
+        _DENSE[key] = sla.eig_banded(band, lower=True, eigvals_only=True)
+    vals = _DENSE[key]
+    return vals if k is None else vals[:k]
 
 
 @pytest.fixture(scope="module")
@@ -229,10 +256,10 @@ def test_a_second_solve_on_the_same_mesh_reuses_what_it_can_and_is_as_exact():
         ops = assemble(s.vertices, s.faces)
         c, m = ops.restricted()
         vals, vecs, report = slicing.sliced_eigenpairs(c, m, 70, True, slices=2)
-        ref = _dense(ops, 70)
+        dense_all = _dense(ops)  # h0 = 0.2: ops_b's pencil, already computed
+        ref = dense_all[:70]
         np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-10)
         np.testing.assert_allclose(vecs.T @ (m[:, None] * vecs), np.eye(70), atol=1e-10)
-        dense_all = _dense(ops)
         assert list(report.counts) == [int(np.count_nonzero(dense_all < t)) for t in report.cuts]
         answers.append(vals)
         memory = slicing._memory.get(slicing._Memory.key(slicing._Pencil(c, m)))

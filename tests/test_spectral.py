@@ -83,6 +83,7 @@ def test_paper_invariance_distances_at_paper_scale():
     assert a.distance(d, "gaussian") > 1e-3
 
 
+@pytest.mark.slow
 def test_distance_is_continuous_along_the_deformation():
     base = Settings(grid=16, k=60)
     steps = np.linspace(0, 1, 21)

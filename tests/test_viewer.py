@@ -203,6 +203,7 @@ def test_session_round_trip_and_bad_files(window, tmp_path, qtbot):
         assert window.current_state() == before
 
 
+@pytest.mark.slow
 def test_memory_stays_flat_over_200_updates(window, qtbot):
     proc = psutil.Process()
     for k in range(1, 21):
@@ -251,10 +252,17 @@ def test_closing_while_computing_is_clean(qtbot):
     assert _shared_mappings() == 0
 
 
+@pytest.mark.slow
 def test_lbviewer_screenshot_command(tmp_path):
+    import os
+
+    # with no display at all: Qt's offscreen platform, VTK's EGL windows
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
     out = tmp_path / "shot.png"
     p = subprocess.run([sys.executable, "-m", "app", "--screenshot", str(out), "--density",
-                        "5025", "--k", "30"], capture_output=True, text=True, timeout=600)
+                        "5025", "--k", "30", "--preset", "fig5-A"], capture_output=True,
+                       text=True, timeout=600, env=env)
     assert p.returncode == 0, p.stderr
     img = picture_ok(Image.open(out))
     assert img.shape[1] >= 1200
@@ -498,3 +506,197 @@ def test_quick_renders_draw_the_lattice_subset_then_the_full_mesh(qtbot):
     full = view.image()
     assert view.run(lambda: view.actor.GetVisibility()) and picture_ok(full) is not None
     view.close_view()
+
+
+# -- the rough edges a new user meets ------------------------------------------------------
+def _type_into(qtbot, slider, text):
+    from PySide6.QtCore import Qt
+
+    label = slider._label  # the editable number next to the slider
+    label.setFocus()
+    label.selectAll()
+    qtbot.keyClicks(label, text)
+    qtbot.keyClick(label, Qt.Key.Key_Return)
+
+
+def test_typed_values_outside_a_slider_range_are_said_inline(window, qtbot):
+    c = window.controls
+    _type_into(qtbot, c.sliders["qx"], "5")
+    note = c.notes["qx"]
+    assert note.isVisible() and "Qx = 5 is outside the slider's range" in note.text()
+    assert "1.00 is used" in note.text() and c.sliders["qx"].value() == pytest.approx(1.0)
+    _type_into(qtbot, c.sliders["h0"], "0.6")
+    assert "h0 = 0.6 is outside" in c.notes["h0"].text() and "0.450 is used" in c.notes[
+        "h0"].text()
+    _type_into(qtbot, c.sliders["h0"], "0.3")  # inside: the note goes
+    assert not c.notes["h0"].isVisible()
+    c.sliders["qx"].setValue(-0.27)  # a drag or a key clears it too
+    assert not c.notes["qx"].isVisible()
+
+
+def test_k_slider_starts_where_view_d_shows_a_surface(window, qtbot):
+    from app.controls import K_MIN
+
+    k = window.controls.k
+    assert k.minimum() == K_MIN >= 3
+    k.setValue(0)  # clamped to the minimum
+    window.settle()
+    assert window.shown.k == K_MIN
+    rec = window.views[3].actor.mapper.dataset.points
+    # the reconstruction spans the aperture (k = 1 is one point, k = 2 a line)
+    assert np.ptp(rec[:, 0]) > 5 and np.ptp(rec[:, 1]) > 5
+    img = picture_ok(window.views[3].image())
+    assert (np.abs(img.astype(float) - 255).sum(axis=2) > 60).mean() > 0.05  # drawn, not white
+
+
+def test_mouse_readout_follows_the_surface(window, qtbot):
+    i = 321
+    window._picked(i)
+    old = window.info.text()
+    assert f"vertex {i}:" in old
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.controls.sliders["x0"].setValue(0.0)  # the bump moves
+    text = window.info.text()
+    assert f"vertex {i}:" in text and text != old
+    assert f"K = {window.curvature.gaussian[i]:.4g}" in text
+    assert f"t = {window.surface.fields['thickness'][i]:.4f} mm" in text
+
+
+def test_reset_camera_in_top_view_returns_to_the_oblique_view(window):
+    cam = window.views[0].plotter.camera
+    window.set_top_view(True)
+    assert window.top_action.isChecked() and abs(cam.direction[2]) == pytest.approx(1.0)
+    window.reset_camera()
+    window.settle()
+    assert not window.top_view and not window.top_action.isChecked()
+    assert abs(cam.direction[2]) < 0.9
+    assert not window.views[0].run(lambda: window.views[0].plotter.camera.parallel_projection)
+
+
+def test_after_closing_a_menu_with_escape_p_picks(window, qtbot):
+    from PySide6.QtCore import QPoint, Qt
+    from PySide6.QtWidgets import QApplication
+
+    view = window.views[1]
+    if view.canvas is None:
+        pytest.skip("native views (a GPU): pyvistaqt handles the keys")
+    w = view.canvas
+    qtbot.mouseMove(w, QPoint(w.width() // 2, w.height() // 2))
+    bar = window.menuBar()
+    file_action = bar.actions()[0]
+    qtbot.mouseClick(bar, Qt.MouseButton.LeftButton,
+                     pos=bar.actionGeometry(file_action).center())
+    qtbot.waitUntil(lambda: QApplication.activePopupWidget() is not None, timeout=5000)
+    qtbot.keyClick(QApplication.activePopupWidget(), Qt.Key.Key_Escape)
+    qtbot.waitUntil(lambda: QApplication.activePopupWidget() is None, timeout=5000)
+    qtbot.waitUntil(lambda: QApplication.focusWidget() is not bar, timeout=5000)
+    window.info.setText("")
+    qtbot.keyClick(QApplication.focusWidget(), Qt.Key.Key_P)
+    qtbot.wait(100)
+    assert QApplication.activePopupWidget() is None  # the Presets menu did not open
+    assert window.info.text().startswith("vertex ")
+
+
+def test_open_session_sets_the_preset_box(window, tmp_path, qtbot):
+    box = window.controls.preset
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.apply_preset("fig5-B")
+    path = tmp_path / "b.json"
+    window.save_session(path)
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.apply_preset("A")
+    assert box.currentText() == "A"
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.load_session(path)
+    assert box.currentText() == "fig5-B"
+    # a session that does not name its preset: the one its surface is
+    doc = json.loads(path.read_text())
+    del doc["view"]["preset"]
+    doc["state"]["params"].update(h0=0.4, sigma_x=2.0, sigma_y=2.0)  # Fig. 5 C
+    path.write_text(json.dumps(doc))
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.load_session(path)
+    assert box.currentText() == "fig5-C"
+
+
+def test_sessions_store_values_rounded_to_the_sliders(window, tmp_path):
+    c = window.controls
+    c.snr.setValue(70.4225352112676)
+    c.sliders["h0"].setValue(0.2504999)
+    c.sliders["rx"].setValue(7.123456)
+    path = tmp_path / "r.json"
+    window.save_session(path)
+    state = json.loads(path.read_text())["state"]
+    assert state["snr_db"] == 70.4
+    assert state["params"]["h0"] == 0.25 and state["params"]["rx"] == 7.12
+
+
+def test_invalid_sliders_mark_the_views_as_the_last_valid_surface(window, qtbot):
+    from app.views import SurfaceView
+
+    window.controls.sliders["qx"].setValue(0.9)
+    qtbot.waitUntil(lambda: window.stale, timeout=5000)
+    for v in window.views:
+        assert SurfaceView.STALE_NOTE.strip() in v.title.text()
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.controls.sliders["qx"].setValue(-0.2)
+    assert not window.stale
+    assert all(SurfaceView.STALE_NOTE.strip() not in v.title.text() for v in window.views)
+
+
+def test_help_menu_lists_the_shortcuts_and_controls_have_tooltips(window, qtbot):
+    from app.window import SHORTCUTS
+
+    titles = [a.text() for a in window.menuBar().actions()]
+    assert "&Help" in titles
+    window.show_shortcuts()
+    text = window._shortcuts_box.text()
+    for keys, what in SHORTCUTS:
+        assert keys in text and what in text
+    window._shortcuts_box.close()
+    c = window.controls
+    for w in [*c.sliders.values(), c.snr, c.seed, c.density, c.curvature, c.field, c.kmax,
+              c.k, c.preset, c.reset]:
+        assert w.toolTip(), w
+
+
+def test_progress_bar_is_determinate_and_ends_full(window, qtbot):
+    bar = window.progress
+    seen = []
+    bar.valueChanged.connect(seen.append)
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.controls.sliders["h0"].setValue(0.3)
+    assert bar.maximum() == 100 and bar.minimum() == 0  # not a busy indicator
+    assert seen == sorted(seen) and seen[-1] == 100
+    assert any(0 < v < 100 for v in seen)
+    assert not bar.isVisible()  # hidden once the result is shown
+
+
+def test_export_offers_a_caption_and_says_where_it_went(window, tmp_path):
+    plain = np.asarray(Image.open(window.export_views(tmp_path / "p.png", "all")))
+    out = window.export_views(tmp_path / "c.png", "all", caption=True)
+    img = picture_ok(Image.open(out))
+    assert img.shape[1] == plain.shape[1] and img.shape[0] > plain.shape[0]
+    strip = img[plain.shape[0]:]
+    assert strip[..., :3].std() > 5  # text in the strip
+    caption = window.caption()
+    assert "1,793 vertices" in caption and "SNR 90 dB" in caption and "k = 20 of 60" in caption
+    assert window.statusBar().currentMessage() == f"exported {out}"
+
+
+def test_the_window_has_its_icon(window):
+    from app.window import icon_path
+
+    assert icon_path().is_file() and not window.windowIcon().isNull()
+
+
+def test_lbviewer_without_a_display_says_so():
+    import os
+
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    p = subprocess.run([sys.executable, "-m", "app"], capture_output=True, text=True,
+                       timeout=120, env=env)
+    assert p.returncode == 2
+    assert "no display" in p.stderr and "xvfb-run" in p.stderr and "--screenshot" in p.stderr
+    assert "xcb" not in p.stderr

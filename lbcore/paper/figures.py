@@ -183,10 +183,16 @@ def _fig2_cell(args: tuple) -> dict:
             "faces": s.faces}
 
 
-PAPER_FIG2_READING = {
-    90.0: "denser is better: 45,225 vertices best",
-    70.0: "best between 20,081 and 45,225 vertices",
-}
+def _paper_fig2_reading() -> dict[float, str]:
+    from importlib import resources
+
+    doc = json.loads(resources.files("resources").joinpath("reference.json").read_text(
+        encoding="utf-8"))
+    return {float(snr): text for snr, text in doc["paper"]["fig2_reading"].items()}
+
+
+#: How the paper reads its Fig. 2, by SNR (``resources/reference.json``).
+PAPER_FIG2_READING = _paper_fig2_reading()
 
 
 def figure_2(out: Path, opt: FigureOptions) -> list[Path]:
