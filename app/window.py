@@ -652,8 +652,7 @@ class MainWindow(QMainWindow):
         """Load one of :data:`VIEWER_PRESETS` (keeps mesh, noise and k settings)."""
         preset = VIEWER_PRESETS[name]
         st = self.shown or self.base
-        self.base = replace(st, rotate=(0.0, 0.0, 0.0), translate=(0.0, 0.0, 0.0), scale=1.0,
-                            **preset)
+        self.base = replace(st, **preset)  # parameters, motion and scale
         self.controls.set_state(self.base)
         idx = self.controls.preset.findText(name)
         self.controls.preset.setCurrentIndex(idx)

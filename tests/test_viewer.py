@@ -581,6 +581,8 @@ def test_after_closing_a_menu_with_escape_p_picks(window, qtbot):
     if view.canvas is None:
         pytest.skip("native views (a GPU): pyvistaqt handles the keys")
     w = view.canvas
+    window.activateWindow()
+    qtbot.waitActive(window)
     qtbot.mouseMove(w, QPoint(w.width() // 2, w.height() // 2))
     bar = window.menuBar()
     file_action = bar.actions()[0]
@@ -589,9 +591,10 @@ def test_after_closing_a_menu_with_escape_p_picks(window, qtbot):
     qtbot.waitUntil(lambda: QApplication.activePopupWidget() is not None, timeout=5000)
     qtbot.keyClick(QApplication.activePopupWidget(), Qt.Key.Key_Escape)
     qtbot.waitUntil(lambda: QApplication.activePopupWidget() is None, timeout=5000)
-    qtbot.waitUntil(lambda: QApplication.focusWidget() is not bar, timeout=5000)
+    # the keys go back to the view under the mouse, not to the menu bar's mnemonics
+    qtbot.waitUntil(lambda: QApplication.focusWidget() is w, timeout=5000)
     window.info.setText("")
-    qtbot.keyClick(QApplication.focusWidget(), Qt.Key.Key_P)
+    qtbot.keyClick(w, Qt.Key.Key_P)
     qtbot.wait(100)
     assert QApplication.activePopupWidget() is None  # the Presets menu did not open
     assert window.info.text().startswith("vertex ")
@@ -634,7 +637,9 @@ def test_sessions_store_values_rounded_to_the_sliders(window, tmp_path):
 def test_invalid_sliders_mark_the_views_as_the_last_valid_surface(window, qtbot):
     from app.views import SurfaceView
 
-    window.controls.sliders["qx"].setValue(0.9)
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.controls.sliders["rx"].setValue(6.0)
+    window.controls.sliders["qx"].setValue(0.9)  # with rx = 6 mm the conic's root fails
     qtbot.waitUntil(lambda: window.stale, timeout=5000)
     for v in window.views:
         assert SurfaceView.STALE_NOTE.strip() in v.title.text()
