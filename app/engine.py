@@ -72,6 +72,7 @@ def pipeline(job: Job) -> Iterator[tuple[str, int, object]]:
     """The stages of a geometry change, as ``(kind, generation, payload)``.
 
     Kinds: ``stage`` (payload: a description), ``surface``, ``curvature``,
+    ``progress`` (payload: ``(pairs converged, pairs wanted)`` during the solve),
     ``eigen`` (payload: ``(operators, eigenbasis, extra)``; first partial bases,
     the modes converged so far, then the full one; ``operators`` is ``None``
     after the first; ``extra``: :class:`BasisExtra`), ``done`` (:class:`Done`),
@@ -100,6 +101,8 @@ def _items(job: Job) -> Iterator[tuple[str, int, object]]:
         elif stage.kind == "operators":
             ops = stage.value
             _solves += 1  # what follows is an eigensolve
+        elif stage.kind == "pairs":  # eigenpairs converged so far, of the target
+            yield ("progress", g, (stage.value, stage.target))
         elif stage.kind in ("partial", "eigenbasis"):
             extra = BasisExtra(stage.projections, stage.target, stage.kind == "eigenbasis")
             # the operators cross the pipe once; later bases of the same job come alone

@@ -125,6 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("lbviewer")
     window = MainWindow(state)
+    window.show_preset_name(args.preset)
     if args.session:
         try:
             window.load_session(args.session)

@@ -364,8 +364,8 @@ class SurfaceView(QWidget):
             self.mesh, scalars="field", cmap=self.cmap, clim=self._clim_shown, name="surface",
             smooth_shading=False, reset_camera=False, show_scalar_bar=True,
             scalar_bar_args={"title": self.label, "color": "black", "vertical": True,
-                             "position_x": 0.86, "position_y": 0.1, "width": 0.06,
-                             "height": 0.75, "fmt": "%.3g", "title_font_size": 13,
+                             "position_x": 0.86, "position_y": 0.08, "width": 0.06,
+                             "height": 0.7, "fmt": "%.3g", "title_font_size": 13,
                              "label_font_size": 12, "n_labels": 5},
         )
         assert self.actor.mapper.dataset is self.mesh

@@ -468,6 +468,11 @@ class MainWindow(QMainWindow):
             if extra.target:
                 self.progress.setValue(max(self.progress.value(),
                                            30 + int(70 * self.eigenbasis.k / extra.target)))
+        elif kind == "progress":
+            pairs, target = payload
+            if target:
+                self.progress.setValue(max(self.progress.value(),
+                                           30 + int(70 * min(pairs, target) / target)))
         elif kind == "done":
             # After the renders and the redraw still waiting: ``computed`` means shown.
             gen = self.runner.generation
@@ -704,6 +709,10 @@ class MainWindow(QMainWindow):
                 for v in self.views:
                     v.request_render()
         self.request()
+
+    def show_preset_name(self, name: str) -> None:
+        """Show ``name`` in the Preset box (the preset the first state came from)."""
+        self._set_preset_box(self.base, name)
 
     def _set_preset_box(self, state: ViewerState, named: object = None) -> None:
         """Show the session's preset: the one it names, else the one its surface matches."""

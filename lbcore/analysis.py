@@ -257,14 +257,15 @@ class Stage:
         :class:`~lbcore.curvature.CurvatureEstimate`, an
         :class:`~lbcore.operators.Operators`, an :class:`~lbcore.eigen.Eigenbasis`),
         ``partial`` (``value``: an eigenbasis of the first modes that have
-        converged, while the solve goes on) or ``done`` (``value``: seconds per
-        stage, the keys of :attr:`Analysis.timings`).
+        converged, while the solve goes on), ``pairs`` (``value``: how many
+        eigenpairs have converged so far, of ``target``; progressive solves only)
+        or ``done`` (``value``: seconds per stage, the keys of
+        :attr:`Analysis.timings`).
     value : object
     projections : Projections or None
         For ``partial`` and ``eigenbasis`` when asked for (``project_k``).
     target : int
-        For ``partial`` and ``eigenbasis``: the modes the solve is after
-        (``value.k`` of them have converged).
+        For ``partial``, ``pairs`` and ``eigenbasis``: the modes the solve is after.
     """
 
     kind: str
@@ -283,9 +284,9 @@ def stages(settings: Settings, *, progressive: bool = False,
     ----------
     settings : Settings
     progressive : bool
-        Also yield ``partial`` eigenbases as their modes converge (the solve then
-        runs on a thread of its own; closing the generator stops it within a block
-        of solves).
+        Also yield ``partial`` eigenbases as their modes converge, and ``pairs``
+        counts (the solve then runs on a thread of its own; closing the generator
+        stops it within a block of solves).
     stop : callable, optional
         Polled between stages and by the eigensolver; True ends the analysis with
         :class:`lbcore.eigen.Cancelled`.
@@ -353,10 +354,14 @@ def stages(settings: Settings, *, progressive: bool = False,
     fields = None
     if project_k is not None:
         fields = {name: field_values(surf, curv, name) for name in FIELDS}
-    for basis, final in _eigenbases(ops, int(k), s, progressive, stop, allocate):
+    for kind, value in _eigenbases(ops, int(k), s, progressive, stop, allocate):
+        if kind == "pairs":
+            # the top slice may hold a few pairs beyond k: count at most k
+            yield Stage("pairs", min(int(value), int(k)), None, int(k))
+            continue
         extra = (None if fields is None else
-                 projections(basis.vectors, ops.mass, surf.vertices, fields, project_k))
-        yield Stage("eigenbasis" if final else "partial", basis, extra, int(k))
+                 projections(value.vectors, ops.mass, surf.vertices, fields, project_k))
+        yield Stage(kind, value, extra, int(k))
     lap("eigensolve")
     timings["total"] = time.perf_counter() - t0
     log.info("analysis of %d vertices, k=%d in %.2f s", surf.n_vertices, k, timings["total"])
@@ -366,16 +371,16 @@ def stages(settings: Settings, *, progressive: bool = False,
 def _eigenbases(ops: Operators, k: int, s: Settings, progressive: bool,
                 stop: Callable[[], bool] | None,
                 allocate: Callable[[tuple[int, int]], np.ndarray] | None,
-                ) -> Iterator[tuple[Eigenbasis, bool]]:
-    """``(basis, final)``: partial bases as their modes converge (if ``progressive``), then all.
+                ) -> Iterator[tuple[str, object]]:
+    """``(kind, value)``: ``partial`` bases and ``pairs`` counts, then the ``eigenbasis``.
 
     Progressively, the solve runs in a thread so that partial bases can be yielded
     while it goes on; abandoning the generator stops the solve within a block of
     solves, so that it does not compete with whatever comes next.
     """
     if not progressive:
-        yield solve_eigenbasis(ops, k, s.solver, seed=s.seed, stop=stop, allocate=allocate,
-                               workers=s.workers), True
+        yield "eigenbasis", solve_eigenbasis(ops, k, s.solver, seed=s.seed, stop=stop,
+                                             allocate=allocate, workers=s.workers)
         return
     found: queue.Queue = queue.Queue()
     cancel = threading.Event()
@@ -387,13 +392,16 @@ def _eigenbases(ops: Operators, k: int, s: Settings, progressive: bool,
     def progress(partial: Eigenbasis) -> None:
         if cancel.is_set():
             raise Cancelled("abandoned")
-        found.put(partial)
+        found.put(("partial", partial))
+
+    def count(pairs: int) -> None:
+        found.put(("pairs", pairs))
 
     def run() -> None:
         try:
             outcome["basis"] = solve_eigenbasis(ops, k, s.solver, seed=s.seed, progress=progress,
                                                 stop=halted, allocate=allocate,
-                                                workers=s.workers)
+                                                workers=s.workers, counted=count)
         except Exception as exc:  # noqa: BLE001 - handed to the generator, re-raised there
             outcome["error"] = exc
         finally:
@@ -402,14 +410,14 @@ def _eigenbases(ops: Operators, k: int, s: Settings, progressive: bool,
     thread = threading.Thread(target=run, name="eigensolve", daemon=True)
     thread.start()
     try:
-        while (partial := found.get()) is not None:
-            yield partial, False
+        while (item := found.get()) is not None:
+            yield item
     finally:
         cancel.set()
     thread.join()
     if "error" in outcome:
         raise outcome["error"]  # type: ignore[misc]
-    yield outcome["basis"], True  # type: ignore[misc]
+    yield "eigenbasis", outcome["basis"]
 
 
 def analyze(settings: Settings | None = None, **changes: object) -> Analysis:

@@ -83,3 +83,15 @@ def test_field_names_labels_and_units_are_lbcore_s():
     assert FIELDS["thickness"] == "thickness"
     with pytest.raises(ValueError, match="unknown field"):
         field_values(build_surface(TINY), None, "curl")
+
+
+def test_a_progressive_solve_counts_its_converged_pairs():
+    s = Settings(grid=24, snr_db=90.0, k=40)
+    items = list(stages(s, progressive=True))
+    counts = [st.value for st in items if st.kind == "pairs"]
+    assert counts, "the solver reported no converged pairs"
+    assert all(st.target == 40 for st in items if st.kind == "pairs")
+    assert 0 <= min(counts) and max(counts) <= 40
+    # every slice reports all its pairs at the end: the last count is the whole band
+    final = next(st.value for st in items if st.kind == "eigenbasis")
+    assert max(counts) >= final.k - 1  # φ0, deflated, is not counted

@@ -705,3 +705,8 @@ def test_lbviewer_without_a_display_says_so():
     assert p.returncode == 2
     assert "no display" in p.stderr and "xvfb-run" in p.stderr and "--screenshot" in p.stderr
     assert "xcb" not in p.stderr
+
+
+def test_the_preset_box_names_the_preset_lbviewer_started_with(window):
+    window.show_preset_name("fig6-C")
+    assert window.controls.preset.currentText() == "fig6-C"

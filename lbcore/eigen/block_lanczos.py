@@ -496,6 +496,7 @@ def interval_lanczos(
     stop: Callable[[], bool] | None = None,
     order_by: Callable[[np.ndarray], np.ndarray] | None = None,
     out: Callable[[int], np.ndarray] | None = None,
+    converged: Callable[[int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Every eigenpair of a symmetric operator whose ``θ`` passes ``inside``.
 
@@ -524,6 +525,10 @@ def interval_lanczos(
         ``out(count)`` → a Fortran-ordered (n, count) array to write the
         eigenvectors to (a block of columns of the caller's basis: no copy);
         called once, at the end.
+    converged : callable, optional
+        ``converged(pairs)`` at each convergence check with the Ritz pairs in the
+        interval that have converged so far (known pairs not counted), and with all
+        of them at the end: a progress count, cheap to report.
 
     Returns
     -------
@@ -585,10 +590,12 @@ def interval_lanczos(
         ok = kry.converged(theta[mask], res[mask], tol, scale)
         log.debug("interval Lanczos: basis %d, %d in the interval, %d/%d converged",
                   kry.size, found, int(ok.sum()), want)
+        done = int(ok.sum())
+        if converged is not None:
+            converged(done)
         if found == want and ok.all():
             values, vecs = _gather(kry, known_in, theta[mask], s[:, mask], order_by, out)
             return values, vecs, kry.size
-        done = int(ok.sum())
         ahead = 2 * b
         if last is not None and done > last[1]:
             rate = (done - last[1]) / (kry.size - last[0])

@@ -310,6 +310,7 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
                  tol: float, seed: int, stop: Callable[[], bool] | None, lowest: bool,
                  out: Callable[[int], np.ndarray] | None = None,
                  reuse: SymmetricFactor | None = None,
+                 converged: Callable[[int], None] | None = None,
                  ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
     """One slice's eigenpairs: (λ ascending, φ (n, count), solves, residuals).
 
@@ -317,7 +318,8 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
     the inertia counts are done) says what the slice must find; ``out(count)``, if
     given, is where φ is written (Fortran-ordered, shape (n, count)); ``reuse``, a
     factorisation of the pencil no one else uses any more, is refactorised at the
-    shift instead of a new one being made.
+    shift instead of a new one being made; ``converged(pairs)`` counts the slice's
+    pairs converged so far (see :func:`interval_lanczos`).
     """
     last: RuntimeError | None = None
     lo, hi, expected = guess
@@ -354,7 +356,8 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
             theta, phi, solves = interval_lanczos(apply, len(root), target, expected, block,
                                                   tol, seed=seed + attempt, known=deflate,
                                                   products=MKL_PRODUCTS, stop=stop,
-                                                  order_by=eigenvalue, out=out)
+                                                  order_by=eigenvalue, out=out,
+                                                  converged=converged)
         except RuntimeError as exc:
             lo, hi, expected = bounds()
             log.warning("slice [%.4g, %.4g): %s; shifting", lo, hi, exc)
@@ -430,6 +433,7 @@ def sliced_eigenpairs(
     progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
     stop: Callable[[], bool] | None = None,
     allocate: Callable[[tuple[int, int]], np.ndarray] | None = None,
+    counted: Callable[[int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, SliceReport]:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ`` by spectrum slicing.
 
@@ -468,6 +472,10 @@ def sliced_eigenpairs(
     allocate : callable, optional
         ``allocate(shape)`` → the Fortran-ordered float64 array the eigenvectors
         are written to (default ``np.empty``); ``vectors`` is its first ``k`` columns.
+    counted : callable, optional
+        ``counted(pairs)``: the eigenpairs converged so far over all slices, each
+        time a slice checks its convergence (called on the slices' threads; a
+        progress count, no vectors).
 
     Returns
     -------
@@ -523,6 +531,21 @@ def sliced_eigenpairs(
     def halted() -> bool:
         return halt.is_set() or (stop is not None and stop())
 
+    tally: dict[int, int] = {}  # converged pairs by slice
+    tally_lock = threading.Lock()
+
+    def converged_in(i: int) -> Callable[[int], None] | None:
+        if counted is None:
+            return None
+
+        def report(pairs: int) -> None:
+            with tally_lock:
+                tally[i] = pairs
+                total = sum(tally.values())
+            counted(total)
+
+        return report
+
     # METIS once, here, not in every thread (and not again for the same mesh).
     pencil.ordering = known_mesh.get("ordering")
     if pencil.ordering is None:
@@ -545,7 +568,8 @@ def sliced_eigenpairs(
 
         futures = [pool.submit(_timed, _solve_slice, pencil, stiffness, mass, root, guess,
                                lambda: bounds(0), known,
-                               block, tol, seed, halted, True, lambda c: columns(0, c))]
+                               block, tol, seed, halted, True, lambda c: columns(0, c), None,
+                               converged_in(0))]
         cuts, counts = planned.result()
         remember = {"inner": tuple(float(c) for c in cuts[1:-1]), "top": float(cuts[-1]),
                     "first_count": int(counts[1])}
@@ -555,7 +579,7 @@ def sliced_eigenpairs(
         futures += [pool.submit(_timed, _solve_slice, pencil, stiffness, mass, root, bounds(i),
                                 lambda i=i: bounds(i), None, block, tol, seed + 7919 * i,
                                 halted, False, lambda c, i=i: columns(i, c),
-                                spare.pop() if spare else None)
+                                spare.pop() if spare else None, converged_in(i))
                     for i in range(1, s) if counts[i + 1] > counts[i]]
         done_ids = [0] + [i for i in range(1, s) if counts[i + 1] > counts[i]]
         total = int(counts[-1])

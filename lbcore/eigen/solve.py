@@ -131,6 +131,7 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
                      stop: Callable[[], bool] | None = None,
                      allocate: Callable[[tuple[int, int]], np.ndarray] | None = None,
                      workers: int | None = None,
+                     counted: Callable[[int], None] | None = None,
                      ) -> Eigenbasis:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ``.
 
@@ -158,6 +159,9 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
     workers : int, optional
         Threads of ``slice`` (default: every core this process may use). Processes
         that share the cores among themselves pass their share.
+    counted : callable, optional
+        ``counted(pairs)``: how many eigenpairs have converged so far, reported by
+        ``slice`` at its convergence checks (from its threads); for a progress bar.
 
     Returns
     -------
@@ -193,7 +197,8 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
                 vals, vecs, report = slicing.sliced_eigenpairs(c, m, int(k), neumann, seed=seed,
                                                                progress=partial, stop=stop,
                                                                allocate=allocate,
-                                                               workers=workers)
+                                                               workers=workers,
+                                                               counted=counted)
                 log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
                 return _finish(ops, c, m, vals, vecs, used, report.residuals)
             except RuntimeError as exc:  # MKLUnavailable included
