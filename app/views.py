@@ -207,7 +207,7 @@ class SurfaceView(QWidget):
             self.run_later(self._rebuild)
 
     #: What a stale view's title adds.
-    STALE_NOTE = "  [last valid surface: the controls' values are invalid]"
+    STALE_NOTE = "  [last valid surface]"
 
     def set_stale(self, on: bool) -> None:
         """Mark the view as showing the last valid surface, not what the controls say."""
@@ -216,6 +216,9 @@ class SurfaceView(QWidget):
 
     def _show_title(self) -> None:
         self.title.setText(self._title_text + (self.STALE_NOTE if self.stale else ""))
+        self.title.setToolTip("the controls show an invalid combination (see the message "
+                              "under them): this is the last valid surface" if self.stale
+                              else "")
         self.title.setStyleSheet("font-weight: bold;" + (" color: #b35900;" if self.stale
                                                           else ""))
 
