@@ -118,6 +118,8 @@ class SurfaceView(QWidget):
         super().__init__(parent)
         self.turns = turns
         self.backend = view_backend(backend)
+        self._title_text = title
+        self.stale = False
         self.title = QLabel(title)
         self.title.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.title.setStyleSheet("font-weight: bold;")
@@ -198,10 +200,27 @@ class SurfaceView(QWidget):
     # -- what is shown --------------------------------------------------------------------
     def set_title(self, text: str, label: str | None = None) -> None:
         """Change the view's title and, optionally, its colour-bar label."""
-        self.title.setText(text)
+        self._title_text = text
+        self._show_title()
         if label is not None and label != self.label:
             self.label = label
             self.run_later(self._rebuild)
+
+    #: What a stale view's title adds.
+    STALE_NOTE = "  [last valid surface]"
+
+    def set_stale(self, on: bool) -> None:
+        """Mark the view as showing the last valid surface, not what the controls say."""
+        self.stale = bool(on)
+        self._show_title()
+
+    def _show_title(self) -> None:
+        self.title.setText(self._title_text + (self.STALE_NOTE if self.stale else ""))
+        self.title.setToolTip("the controls show an invalid combination (see the message "
+                              "under them): this is the last valid surface" if self.stale
+                              else "")
+        self.title.setStyleSheet("font-weight: bold;" + (" color: #b35900;" if self.stale
+                                                          else ""))
 
     def show_surface(self, vertices: np.ndarray, faces: np.ndarray,
                      scalars: np.ndarray | None, clim: tuple[float, float] | None,
@@ -348,8 +367,8 @@ class SurfaceView(QWidget):
             self.mesh, scalars="field", cmap=self.cmap, clim=self._clim_shown, name="surface",
             smooth_shading=False, reset_camera=False, show_scalar_bar=True,
             scalar_bar_args={"title": self.label, "color": "black", "vertical": True,
-                             "position_x": 0.86, "position_y": 0.1, "width": 0.06,
-                             "height": 0.75, "fmt": "%.3g", "title_font_size": 13,
+                             "position_x": 0.86, "position_y": 0.08, "width": 0.06,
+                             "height": 0.7, "fmt": "%.3g", "title_font_size": 13,
                              "label_font_size": 12, "n_labels": 5},
         )
         assert self.actor.mapper.dataset is self.mesh

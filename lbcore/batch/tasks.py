@@ -97,7 +97,6 @@ def _forget_meshes() -> None:
     from ..eigen import slicing
 
     slicing.forget()
-    slicing.default_workers = 1  # one thread a surface: the slices do not depend on the host
 
 
 def _row_of(task: Task, result: Analysis) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -217,7 +216,8 @@ def run_task(task: Task) -> Outcome:
     try:
         _forget_meshes()
         with _single_threaded():
-            result = analyze(task.settings)
+            # one thread a surface: the slices do not depend on the host's cores
+            result = analyze(task.settings.with_changes(workers=1))
         row, arrays = _row_of(task, result)
     except (ValueError, RuntimeError, ArithmeticError, MemoryError) as exc:
         message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__

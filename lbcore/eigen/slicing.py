@@ -45,7 +45,7 @@ from .block_lanczos import Products, interval_lanczos
 from .factors import SymmetricFactor, upper_csr
 
 __all__ = ["PAIRS_PER_SLICE", "SliceReport", "available", "cores", "default_slices",
-           "default_workers", "forget", "sliced_eigenpairs"]
+           "forget", "sliced_eigenpairs"]
 
 log = logging.getLogger(__name__)
 
@@ -321,6 +321,7 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
                  tol: float, seed: int, stop: Callable[[], bool] | None, lowest: bool,
                  out: Callable[[int], np.ndarray] | None = None,
                  reuse: SymmetricFactor | None = None,
+                 converged: Callable[[int], None] | None = None,
                  ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
     """One slice's eigenpairs: (λ ascending, φ (n, count), solves, residuals).
 
@@ -328,7 +329,8 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
     the inertia counts are done) says what the slice must find; ``out(count)``, if
     given, is where φ is written (Fortran-ordered, shape (n, count)); ``reuse``, a
     factorisation of the pencil no one else uses any more, is refactorised at the
-    shift instead of a new one being made.
+    shift instead of a new one being made; ``converged(pairs)`` counts the slice's
+    pairs converged so far (see :func:`interval_lanczos`).
     """
     last: RuntimeError | None = None
     lo, hi, expected = guess
@@ -365,7 +367,8 @@ def _solve_slice(pencil: _Pencil, stiffness: sp.spmatrix, mass: np.ndarray,
             theta, phi, solves = interval_lanczos(apply, len(root), target, expected, block,
                                                   tol, seed=seed + attempt, known=deflate,
                                                   products=MKL_PRODUCTS, stop=stop,
-                                                  order_by=eigenvalue, out=out)
+                                                  order_by=eigenvalue, out=out,
+                                                  converged=converged)
         except RuntimeError as exc:
             lo, hi, expected = bounds()
             log.warning("slice [%.4g, %.4g): %s; shifting", lo, hi, exc)
@@ -422,13 +425,9 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
-#: Threads a solve uses when not told (None: :func:`cores`). Processes that share the
-#: cores among themselves (``lbcore.paper.figures`` with ``jobs`` > 1) set their share here.
-default_workers: int | None = None
-
-
 def _workers(requested: int | None) -> int:
-    return max(1, int(requested or default_workers or cores()))
+    """The threads of a solve: ``requested``, else every core this process may use."""
+    return max(1, int(requested or cores()))
 
 
 def sliced_eigenpairs(
@@ -445,6 +444,7 @@ def sliced_eigenpairs(
     progress: Callable[[np.ndarray, np.ndarray], None] | None = None,
     stop: Callable[[], bool] | None = None,
     allocate: Callable[[tuple[int, int]], np.ndarray] | None = None,
+    counted: Callable[[int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, SliceReport]:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ`` by spectrum slicing.
 
@@ -469,7 +469,8 @@ def sliced_eigenpairs(
         the solves of the slice that sets the pace, eigenvalues as exact, but
         the pencil residuals of the lowest pairs of a slice grow to ~1.5e-8.)
     workers : int, optional
-        Threads (default :data:`default_workers`, else the cores this process may use).
+        Threads (default: the cores this process may use; processes that share the
+        cores, such as the figure driver's, pass their share).
     progress : callable, optional
         ``progress(values, vectors, residuals)`` with the pairs of the lowest
         slices as soon as they are done, in order, but for the few next to the
@@ -482,6 +483,10 @@ def sliced_eigenpairs(
     allocate : callable, optional
         ``allocate(shape)`` → the Fortran-ordered float64 array the eigenvectors
         are written to (default ``np.empty``); ``vectors`` is its first ``k`` columns.
+    counted : callable, optional
+        ``counted(pairs)``: the eigenpairs converged so far over all slices, each
+        time a slice checks its convergence (called on the slices' threads; a
+        progress count, no vectors).
 
     Returns
     -------
@@ -537,6 +542,21 @@ def sliced_eigenpairs(
     def halted() -> bool:
         return halt.is_set() or (stop is not None and stop())
 
+    tally: dict[int, int] = {}  # converged pairs by slice
+    tally_lock = threading.Lock()
+
+    def converged_in(i: int) -> Callable[[int], None] | None:
+        if counted is None:
+            return None
+
+        def report(pairs: int) -> None:
+            with tally_lock:
+                tally[i] = pairs
+                total = sum(tally.values())
+            counted(total)
+
+        return report
+
     # METIS once, here, not in every thread (and not again for the same mesh).
     pencil.ordering = known_mesh.get("ordering")
     if pencil.ordering is None:
@@ -559,7 +579,8 @@ def sliced_eigenpairs(
 
         futures = [pool.submit(_timed, _solve_slice, pencil, stiffness, mass, root, guess,
                                lambda: bounds(0), known,
-                               block, tol, seed, halted, True, lambda c: columns(0, c))]
+                               block, tol, seed, halted, True, lambda c: columns(0, c), None,
+                               converged_in(0))]
         cuts, counts = planned.result()
         # Slice 0's top cut is remembered apart from the inner ones: with one slice
         # there is no inner cut, and slice 0's top is the band's top.
@@ -571,7 +592,7 @@ def sliced_eigenpairs(
         futures += [pool.submit(_timed, _solve_slice, pencil, stiffness, mass, root, bounds(i),
                                 lambda i=i: bounds(i), None, block, tol, seed + 7919 * i,
                                 halted, False, lambda c, i=i: columns(i, c),
-                                spare.pop() if spare else None)
+                                spare.pop() if spare else None, converged_in(i))
                     for i in range(1, s) if counts[i + 1] > counts[i]]
         done_ids = [0] + [i for i in range(1, s) if counts[i + 1] > counts[i]]
         total = int(counts[-1])

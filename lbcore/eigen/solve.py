@@ -133,6 +133,8 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
                      progress: Callable[[Eigenbasis], None] | None = None,
                      stop: Callable[[], bool] | None = None,
                      allocate: Callable[[tuple[int, int]], np.ndarray] | None = None,
+                     workers: int | None = None,
+                     counted: Callable[[int], None] | None = None,
                      ) -> Eigenbasis:
     """The ``k`` smallest eigenpairs of ``C φ = λ B φ``.
 
@@ -157,6 +159,12 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         ``allocate(shape)`` → an uninitialised Fortran-ordered float64 array, where
         ``slice`` writes the eigenvectors (the viewer's engine gives shared memory,
         so that the window maps the basis instead of receiving a copy).
+    workers : int, optional
+        Threads of ``slice`` (default: every core this process may use). Processes
+        that share the cores among themselves pass their share.
+    counted : callable, optional
+        ``counted(pairs)``: how many eigenpairs have converged so far, reported by
+        ``slice`` at its convergence checks (from its threads); for a progress bar.
 
     Returns
     -------
@@ -186,7 +194,8 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         chain = chain[:-1]  # a dense matrix of that size would not fit: the failure stands
     for i, used in enumerate(chain):
         try:
-            return _run(used, ops, c, m, k, seed, neumann, progress, stop, allocate)
+            return _run(used, ops, c, m, k, seed, neumann, progress, stop, allocate,
+                        workers, counted)
         except Cancelled:
             raise
         except Exception as exc:  # noqa: BLE001 - any failure of a method: the next one
@@ -200,7 +209,9 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
 def _run(used: str, ops: Operators, c: sp.csc_matrix, m: np.ndarray, k: int, seed: int,
          neumann: bool, progress: Callable[[Eigenbasis], None] | None,
          stop: Callable[[], bool] | None,
-         allocate: Callable[[tuple[int, int]], np.ndarray] | None) -> Eigenbasis:
+         allocate: Callable[[tuple[int, int]], np.ndarray] | None,
+         workers: int | None = None, counted: Callable[[int], None] | None = None
+         ) -> Eigenbasis:
     """One method of :data:`SOLVERS` on the restricted pencil, finished."""
     partial = None
     if progress is not None and used in ("slice", "block"):
@@ -211,7 +222,8 @@ def _run(used: str, ops: Operators, c: sp.csc_matrix, m: np.ndarray, k: int, see
     if used == "slice":
         vals, vecs, report = slicing.sliced_eigenpairs(c, m, k, neumann, seed=seed,
                                                        progress=partial, stop=stop,
-                                                       allocate=allocate)
+                                                       allocate=allocate, workers=workers,
+                                                       counted=counted)
         log.debug("slicing: counts %s, solves %s", report.counts, report.solves)
         return _finish(ops, c, m, vals, vecs, used, report.residuals)
     if used == "block":

@@ -56,10 +56,7 @@ def sample_path(name: str = "") -> Path:
     FileNotFoundError
         If the sample is not there.
     """
-    try:
-        root = Path(str(importlib.resources.files("lbcore.resources"))) / "samples"
-    except ModuleNotFoundError:
-        root = Path(__file__).resolve().parents[2] / "resources" / "samples"
+    root = Path(str(importlib.resources.files("resources"))) / "samples"
     path = root / name if name else root
     if not path.exists():
         raise FileNotFoundError(f"no sample {name!r} in {root}")

@@ -68,9 +68,15 @@ class FigureOptions:
     fig4_k: int = 100
     grids: tuple[int, ...] = (40, 80, 120)
 
+    @property
+    def workers(self) -> int | None:
+        """The eigensolver threads of each of the ``jobs`` processes (None: all the cores)."""
+        return None if self.jobs <= 1 else max(1, slicing.cores() // self.jobs)
+
     def settings(self, **changes: object) -> Settings:
         """Analysis settings for the reference surface, with changes."""
-        base = Settings(params=self.params, grid=self.grid, snr_db=self.snr_db, seed=self.seed)
+        base = Settings(params=self.params, grid=self.grid, snr_db=self.snr_db, seed=self.seed,
+                        workers=self.workers)
         return base.with_changes(**changes) if changes else base
 
 
@@ -103,11 +109,6 @@ class Progress:
                 print(f"{self.label}: {self.done}/{self.total}", file=self.stream, flush=True)
 
 
-def _share_cores(jobs: int) -> None:
-    """In each of ``jobs`` worker processes: the eigensolver's threads, a share of the cores."""
-    slicing.default_workers = max(1, slicing.cores() // jobs)
-
-
 def _map(fn: Callable, items: Sequence, jobs: int, progress: Progress) -> list:
     """``[fn(x) for x in items]``, in ``jobs`` processes, in order, counting progress."""
     if jobs <= 1 or len(items) <= 1:
@@ -116,7 +117,8 @@ def _map(fn: Callable, items: Sequence, jobs: int, progress: Progress) -> list:
             out.append(fn(item))
             progress.step()
         return out
-    with ProcessPoolExecutor(max_workers=jobs, initializer=_share_cores, initargs=(jobs,)) as pool:
+    # Each process's share of the cores travels in its Settings (FigureOptions.workers).
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = [pool.submit(fn, item) for item in items]
         out = []
         for fut in futures:
@@ -182,10 +184,16 @@ def _fig2_cell(args: tuple) -> dict:
             "faces": s.faces}
 
 
-PAPER_FIG2_READING = {
-    90.0: "denser is better: 45,225 vertices best",
-    70.0: "best between 20,081 and 45,225 vertices",
-}
+def _paper_fig2_reading() -> dict[float, str]:
+    from importlib import resources
+
+    doc = json.loads(resources.files("resources").joinpath("reference.json").read_text(
+        encoding="utf-8"))
+    return {float(snr): text for snr, text in doc["paper"]["fig2_reading"].items()}
+
+
+#: How the paper reads its Fig. 2, by SNR (``resources/reference.json``).
+PAPER_FIG2_READING = _paper_fig2_reading()
 
 #: The estimators Fig. 2 draws, side by side: the paper's text, its code, our default.
 FIG2_ESTIMATORS: tuple[tuple[str, str], ...] = (
