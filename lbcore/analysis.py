@@ -22,6 +22,7 @@ import numpy as np
 
 from .curvature import DEFAULT_METHOD, CurvatureEstimate, estimate_curvature, relative_rms
 from .eigen import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
+from .limits import check_settings
 from .model import PRESETS, CorneaParams
 from .operators import Operators, assemble
 from .spectral import DNA_BANDWIDTH, dna_distance, project, reconstruct, shape_dna
@@ -104,7 +105,17 @@ class Settings:
 
 
 def build_surface(settings: Settings) -> Surface:
-    """The model surface with noise, then the rigid motion, then the scaling."""
+    """The model surface with noise, then the rigid motion, then the scaling.
+
+    The whole of ``settings`` is checked first (:func:`lbcore.limits.check_settings`),
+    so a value out of range is refused before anything is computed.
+
+    Raises
+    ------
+    ValueError
+        For a setting outside its allowed range.
+    """
+    check_settings(settings)
     surf = model_surface(settings.params, settings.grid, settings.snr_db, settings.seed,
                          settings.snr_mode)
     if any(settings.rotate) or any(settings.translate):

@@ -12,10 +12,11 @@ outwards), so the undeformed cornea has ``H > 0`` and ``K > 0``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
+
+from .limits import check_params
 
 __all__ = [
     "CorneaParams",
@@ -73,17 +74,13 @@ class CorneaParams:
         Raises
         ------
         ValueError
-            If a value is not finite, a radius or width is not positive, the
-            conic's square root goes negative (or to zero) somewhere inside the
-            aperture, or the bump would make the thickness non-positive.
+            If a value is outside its range (:mod:`lbcore.limits`: relative to the
+            aperture), or the conic's square root goes negative (or to zero)
+            somewhere inside the aperture.
         """
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{f.name} must be a finite number, got {value!r}")
-        for name in ("rx", "ry", "sigma_x", "sigma_y", "aperture", "base_thickness"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0 mm, got {getattr(self, name)!r}")
+        # Stored as floats (a whole number given stays exact; a huge one was refused).
+        for name, value in check_params(self.as_dict()).items():
+            object.__setattr__(self, name, value)
         r2 = self.aperture**2
         for q, rr, qn, rn in ((self.qx, self.rx, "qx", "rx"), (self.qy, self.ry, "qy", "ry")):
             if (1.0 + q) * r2 / rr**2 >= 1.0:
@@ -93,11 +90,6 @@ class CorneaParams:
                     f"inside the {self.aperture:g} mm aperture: need {qn} < {limit:.4g} "
                     f"(or a larger {rn})"
                 )
-        if self.h0 >= self.base_thickness:
-            raise ValueError(
-                f"h0={self.h0:g} mm must be < base_thickness={self.base_thickness:g} mm "
-                "(the thickness 0.5 mm - bump would not stay positive)"
-            )
 
     def with_values(self, **changes: float) -> CorneaParams:
         """Return a copy with some parameters changed (validated).
@@ -112,7 +104,7 @@ class CorneaParams:
             raise ValueError(
                 f"unknown parameter {unknown[0]!r}; allowed: {', '.join(PARAM_NAMES)}"
             )
-        return replace(self, **{k: float(v) for k, v in changes.items()})
+        return replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
         """All parameters as a plain ``dict``."""

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .limits import check_mesh
 from .mesh import boundary_vertices
 
 __all__ = ["Operators", "assemble", "residuals", "BOUNDARY_CONDITIONS"]
@@ -79,7 +80,8 @@ def assemble(vertices: np.ndarray, faces: np.ndarray, boundary: str = "neumann")
     Raises
     ------
     ValueError
-        For an unknown boundary condition or a mesh with degenerate triangles.
+        For an unknown boundary condition, a mesh native code cannot take
+        (:func:`lbcore.limits.check_mesh`) or one with degenerate triangles.
     """
     import igl
 
@@ -87,8 +89,10 @@ def assemble(vertices: np.ndarray, faces: np.ndarray, boundary: str = "neumann")
         raise ValueError(
             f"boundary must be one of {', '.join(BOUNDARY_CONDITIONS)}, got {boundary!r}"
         )
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
-    f = np.ascontiguousarray(faces, dtype=np.int64)
+    # Checked before libigl sees them; the operators do not depend on the position, and
+    # on the vertices minus their mean the differences keep their digits.
+    v, f = check_mesh(vertices, faces)
+    v = v - v.mean(axis=0)
     c = (-igl.cotmatrix(v, f)).tocsc()
     m = igl.massmatrix(v, f, igl.MASSMATRIX_TYPE_VORONOI).diagonal().copy()
     if not np.all(np.isfinite(c.data)) or not np.all(m > 0):

@@ -39,7 +39,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from ..limits import check_curvature_options, check_mesh, max_rings
 from ..mesh import edges_of
+from ..native import stdout_to_stderr
 from .monomials import EXPONENTS as _EXPONENTS
 from .monomials import RIDGE as _RIDGE
 
@@ -557,9 +559,10 @@ def jet_curvature(
     curvature, so the tilt of the normal estimate costs nothing.
     """
     edges = _edges(faces)
-    if rings is None:
-        rings = auto_rings(vertices, faces, edges=edges)
-    rings = int(rings)
+    if rings is None:  # ours to choose: within the memory budget too
+        rings = min(auto_rings(vertices, faces, edges=edges), max_rings(len(vertices)))
+    else:
+        rings = int(check_curvature_options("jet", {"rings": rings}, len(vertices))["rings"])
     derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width, edges=edges)
     k, h = _graph_curvature(derivs)
     return _from_gaussian_mean(k, h, f"jet(rings={rings}, degree={degree})")
@@ -573,7 +576,12 @@ def igl_curvature(vertices: np.ndarray, faces: np.ndarray, radius: int = 5) -> C
     """
     import igl
 
-    out = igl.principal_curvature(vertices, faces.astype(np.int64), radius)
+    radius = int(check_curvature_options("igl", {"radius": radius})["radius"])
+    vertices, faces = check_mesh(vertices, faces)
+    with stdout_to_stderr():  # libigl prints its warnings on the C-level stdout
+        out = igl.principal_curvature(vertices, faces, radius)
+    if not all(np.all(np.isfinite(a)) for a in out[2:4]):
+        raise ValueError("libigl's principal_curvature gave non-finite curvatures on this mesh")
     pd1, pd2, pv1, pv2 = out[:4]
     k = pv1 * pv2
     h = 0.5 * (pv1 + pv2)
@@ -613,7 +621,13 @@ def estimate_curvature(
     Raises
     ------
     ValueError
-        For an unknown method or option.
+        For an unknown method or option, an option outside its range
+        (:data:`lbcore.limits.CURVATURE_OPTIONS`) or a mesh native code cannot take.
+
+    Notes
+    -----
+    The estimate is made on the vertices minus their mean: curvature does not
+    depend on the position, and the differences keep their digits.
     """
     try:
         fn = ESTIMATORS[method]
@@ -621,6 +635,9 @@ def estimate_curvature(
         raise ValueError(
             f"unknown curvature method {method!r}; allowed: {', '.join(ESTIMATORS)}"
         ) from None
+    vertices, faces = check_mesh(vertices, faces)
+    options = check_curvature_options(method, options, len(vertices))
+    vertices = vertices - vertices.mean(axis=0)
     try:
         est = fn(vertices, faces, **options)
     except TypeError as exc:

@@ -61,6 +61,32 @@ def upper_csr(matrix: sp.spmatrix) -> sp.csr_matrix:
     return upper
 
 
+def _check_upper_csr(n: int, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray) -> None:
+    """What PARDISO reads without checking: a well-formed upper triangle in CSR.
+
+    Raises
+    ------
+    ValueError
+        If ``indptr`` does not run from 0 to ``nnz`` without decreasing, an index is
+        outside ``row..n−1`` (below the diagonal or past the last column), the indices
+        of a row are not strictly increasing, or a value is not finite.
+    """
+    nnz = len(indices)
+    if n < 1 or indptr.ndim != 1 or indices.ndim != 1 or data.shape != (nnz,):
+        raise ValueError("PARDISO needs indptr (n + 1,), indices (nnz,) and data (nnz,)")
+    if indptr[0] != 0 or indptr[-1] != nnz or np.any(np.diff(indptr) < 0):
+        raise ValueError(f"indptr must rise from 0 to nnz = {nnz}")
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+    if nnz and (np.any(indices < rows) or np.any(indices >= n)):
+        raise ValueError(f"column indices must lie in the upper triangle, from the row to {n - 1}")
+    if nnz > 1:
+        same_row = rows[1:] == rows[:-1]
+        if np.any(same_row & (np.diff(indices) <= 0)):
+            raise ValueError("column indices must increase within each row")
+    if not np.all(np.isfinite(data)):
+        raise ValueError("PARDISO needs finite matrix entries")
+
+
 class SymmetricFactor:
     """``LDLᵀ`` of a real symmetric (possibly indefinite) sparse matrix, by PARDISO.
 
@@ -132,6 +158,12 @@ class SymmetricFactor:
                ordering: np.ndarray | None, phase: int = 12) -> None:
         self._lib = library()
         self.n = int(len(indptr) - 1)
+        # Checked as given (before the 32-bit copies PARDISO reads could wrap a value).
+        wide = [np.asarray(a) for a in (indptr, indices)]
+        if any(a.dtype.kind not in "iu" for a in wide) or max(self.n, len(wide[1])) >= 2**31:
+            raise ValueError("PARDISO needs integer indices below 2**31")
+        _check_upper_csr(self.n, wide[0].astype(np.int64), wide[1].astype(np.int64),
+                         np.asarray(data, dtype=np.float64))
         self._indptr = np.ascontiguousarray(indptr, dtype=np.int32)
         self._indices = np.ascontiguousarray(indices, dtype=np.int32)
         self._data = np.ascontiguousarray(data, dtype=np.float64)
@@ -179,7 +211,10 @@ class SymmetricFactor:
         """Factorise new values of the upper triangle, same pattern, shape (nnz,)."""
         if len(data) != len(self._data):
             raise ValueError("refactor needs the sparsity pattern of the first matrix")
-        self._data = np.ascontiguousarray(data, dtype=np.float64)
+        data = np.ascontiguousarray(data, dtype=np.float64)
+        if data.shape != self._data.shape or not np.all(np.isfinite(data)):
+            raise ValueError("PARDISO needs finite matrix entries, one per stored position")
+        self._data = data
         self._call(22)
 
     def _call(self, phase: int, rhs: np.ndarray | None = None,

@@ -107,9 +107,18 @@ def available() -> bool:
 # --- DGEMM on Fortran-ordered float64 arrays -------------------------------------------
 
 def _fortran(a: np.ndarray) -> np.ndarray:
+    if not isinstance(a, np.ndarray) or a.ndim != 2:
+        raise ValueError("MKL products take two-dimensional arrays")
     if a.dtype != np.float64 or not a.flags.f_contiguous:
         raise ValueError("MKL products take Fortran-ordered float64 arrays")
     return a
+
+
+def _shapes_agree(what: str, *pairs: tuple[int, int]) -> None:
+    """DGEMM reads whatever the dimensions say: check them before it does."""
+    for got, want in pairs:
+        if got != want:
+            raise ValueError(f"{what}: the shapes do not agree ({got} against {want})")
 
 
 def _gemm(trans_a: bool, a: np.ndarray, b: np.ndarray, out: np.ndarray, alpha: float,
@@ -125,6 +134,7 @@ def _gemm(trans_a: bool, a: np.ndarray, b: np.ndarray, out: np.ndarray, alpha: f
 def at_b(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``aᵀ b`` for ``a`` of shape (n, p) and ``b`` of shape (n, q); returns (p, q)."""
     a, b = _fortran(a), _fortran(b)
+    _shapes_agree("at_b", (b.shape[0], a.shape[0]))
     out = np.empty((a.shape[1], b.shape[1]), order="F")
     if a.shape[0] == 0:
         out[:] = 0.0
@@ -135,7 +145,9 @@ def at_b(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def sub_a_h(w: np.ndarray, a: np.ndarray, h: np.ndarray) -> None:
     """``w -= a @ h`` in place; ``w`` (n, q), ``a`` (n, p), ``h`` (p, q)."""
-    w, a, h = _fortran(w), _fortran(a), np.asfortranarray(h, dtype=np.float64)
+    w, a, h = _fortran(w), _fortran(a), _fortran(np.asfortranarray(h, dtype=np.float64))
+    _shapes_agree("sub_a_h", (a.shape[0], w.shape[0]), (h.shape[0], a.shape[1]),
+                  (h.shape[1], w.shape[1]))
     if a.shape[1]:
         _gemm(False, a, h, w, -1.0, 1.0)
 
@@ -146,7 +158,8 @@ def a_s(a: np.ndarray, s: np.ndarray, out: np.ndarray | None = None) -> np.ndarr
     ``out``, if given, is a Fortran-ordered (n, q) array the product is written to
     (a block of columns of a larger Fortran array qualifies) and is returned.
     """
-    a, s = _fortran(a), np.asfortranarray(s, dtype=np.float64)
+    a, s = _fortran(a), _fortran(np.asfortranarray(s, dtype=np.float64))
+    _shapes_agree("a_s", (s.shape[0], a.shape[1]))
     if out is None:
         out = np.empty((a.shape[0], s.shape[1]), order="F")
     elif out.shape != (a.shape[0], s.shape[1]):

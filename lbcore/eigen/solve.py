@@ -29,6 +29,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..limits import check_dense
 from ..operators import Operators, residuals
 from . import slicing
 from .block_lanczos import Cancelled, block_lanczos
@@ -162,7 +163,8 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
     Raises
     ------
     ValueError
-        For ``k`` out of range or an unknown solver.
+        For ``k`` out of range, an unknown solver, or ``dense`` on more than
+        :data:`lbcore.limits.DENSE_MAX_VERTICES` vertices.
     """
     c, m = ops.restricted()
     n = c.shape[0]
@@ -172,6 +174,8 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
         )
     if solver not in SOLVERS:
         raise ValueError(f"unknown eigensolver {solver!r}; allowed: {', '.join(SOLVERS)}")
+    if solver == "dense":
+        check_dense(n)
     used = solver
     if solver == "dense" or (solver in ("slice", "block") and n <= 1500):
         vals, vecs = _dense(c, m, int(k))
