@@ -20,10 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_write
 from .curvature import DEFAULT_METHOD, CurvatureEstimate, estimate_curvature, relative_rms
 from .eigen import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
 from .limits import check_settings
 from .model import PRESETS, CorneaParams
+from .npzfile import read_arrays, read_headers
 from .operators import Operators, assemble
 from .spectral import DNA_BANDWIDTH, dna_distance, project, reconstruct, shape_dna
 from .surface import Surface, euler_rotation, model_surface, moved, scaled
@@ -242,7 +244,17 @@ class Analysis:
         }
 
     def to_npz(self, path: str | Path) -> None:
-        """Write the arrays of the CLI's ``--out`` contract to an ``.npz`` file."""
+        """Write the arrays of the CLI's ``--out`` contract to an ``.npz`` file.
+
+        Written whole or not at all (:func:`lbcore.atomic.atomic_write`); ``path``
+        must end in ``.npz`` (nothing is appended to it).
+
+        Raises
+        ------
+        lbcore.atomic.OutputError
+            (a ``ValueError``) for a directory, another extension, or a failure to
+            write, naming the file and the reason.
+        """
         arrays = {
             "vertices": self.surface.vertices,
             "faces": self.surface.faces,
@@ -254,7 +266,7 @@ class Analysis:
         }
         for key, values in self.surface.fields.items():
             arrays[key] = values
-        np.savez(path, **arrays)
+        atomic_write(path, lambda fh: np.savez(fh, **arrays), (".npz",))
 
 
 def analyze(settings: Settings | None = None, **changes: object) -> Analysis:
@@ -302,29 +314,52 @@ def analyze(settings: Settings | None = None, **changes: object) -> Analysis:
 def load_npz(path: str | Path) -> Analysis:
     """Read an ``.npz`` written by :meth:`Analysis.to_npz` back into an ``Analysis``.
 
+    Every array's header is checked against the file before anything is read
+    (:func:`lbcore.npzfile.read_headers`: no pickles, no 0-d arrays, no declared
+    size the file cannot hold, at most 1 GiB); then the arrays of the contract
+    are checked against each other: shapes, finite values, face indices in range,
+    positive masses, at least one eigenpair.
+
     Raises
     ------
     ValueError
-        If the file is unreadable or lacks the arrays of the contract.
+        One line naming the file and the problem.
     """
     required = ("vertices", "faces", "mass", "eigenvalues", "eigenvectors",
                 "gaussian_curvature", "mean_curvature", "thickness")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in data.files}
-    except FileNotFoundError:
-        raise ValueError(f"cannot read {path}: no such file") from None
-    except Exception:  # noqa: BLE001 - any other failure to read is the same user error
-        raise ValueError(f"cannot read {path}: not an .npz file written by lbcore") from None
-    missing = [key for key in required if key not in arrays]
+    headers = {h.name: h for h in read_headers(path)}
+    missing = [key for key in required if key not in headers]
     if missing:
         raise ValueError(f"{path} is not an lbcore .npz: missing {', '.join(missing)}")
-    n = arrays["vertices"].shape[0]
+    shapes = {key: h.shape for key, h in headers.items()}
+    n = shapes["vertices"][0]
+    k = shapes["eigenvalues"][0]
+    expected = {"vertices": (n, 3), "eigenvalues": (k,), "eigenvectors": (n, k)}
+    for key, h in headers.items():
+        if key == "faces":
+            ok = len(h.shape) == 2 and h.shape[1] == 3 and h.shape[0] >= 1 \
+                and h.dtype.kind in "iu"
+        else:
+            ok = h.shape == expected.get(key, (n,)) and h.dtype.kind == "f"
+        if not ok:
+            want = "(m, 3) integers" if key == "faces" else f"{expected.get(key, (n,))} floats"
+            raise ValueError(f"{path}: {key} has shape {h.shape} of {h.dtype}; "
+                             f"expected {want}")
+    if n < 3 or k < 1:
+        raise ValueError(f"{path}: needs at least 3 vertices and 1 eigenpair, "
+                         f"has {n} and {k}")
+    arrays = read_arrays(path)
+    for key, values in arrays.items():
+        if key != "faces" and not np.all(np.isfinite(values)):
+            raise ValueError(f"{path}: {key} holds values that are not finite")
+    faces = arrays["faces"]
+    if faces.min() < 0 or faces.max() >= n:
+        raise ValueError(f"{path}: faces index vertices outside 0 to {n - 1}")
+    if not np.all(arrays["mass"] > 0):
+        raise ValueError(f"{path}: mass must be positive at every vertex")
     vecs = arrays["eigenvectors"]
-    if vecs.ndim != 2 or vecs.shape[0] != n or arrays["eigenvalues"].shape != (vecs.shape[1],):
-        raise ValueError(f"{path}: eigenvectors and eigenvalues do not match the mesh")
-    extra = {k: v for k, v in arrays.items() if k not in required[:7]}
-    surf = Surface(arrays["vertices"], arrays["faces"], extra)
+    extra = {k_: v for k_, v in arrays.items() if k_ not in required[:7]}
+    surf = Surface(arrays["vertices"], faces.astype(np.int64), extra)
     k_, h_ = arrays["gaussian_curvature"], arrays["mean_curvature"]
     disc = np.sqrt(np.maximum(h_**2 - k_, 0))
     curv = CurvatureEstimate(k_, h_, h_ + disc, h_ - disc, "loaded")

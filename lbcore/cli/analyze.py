@@ -7,16 +7,17 @@ distance between two of its results.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from ..analysis import FIELDS, analyze, load_npz
+from ..atomic import strict_json
 from ..spectral import dna_distance
 from .options import (
     UsageError,
     add_analysis_options,
     add_surface_options,
     check_writable,
+    limits_epilog,
     settings_from_args,
 )
 
@@ -25,10 +26,12 @@ __all__ = ["register"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``analyze`` and ``distance`` to the command line."""
-    a = sub.add_parser("analyze", help="analyse one model surface")
+    a = sub.add_parser("analyze", help="analyse one model surface", epilog=limits_epilog(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     add_surface_options(a)
     add_analysis_options(a)
-    a.add_argument("--out", help="write the result arrays to this .npz")
+    a.add_argument("--out", help="write the result arrays to this file (must end in .npz; "
+                   "written whole or not at all)")
     a.add_argument("--json", action="store_true", help="print one JSON object to stdout")
     a.set_defaults(run=_analyze)
 
@@ -42,14 +45,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _analyze(args: argparse.Namespace) -> int:
     if args.out:
-        check_writable(args.out)
+        check_writable(args.out, (".npz",))
     settings = settings_from_args(args)
     result = analyze(settings)
     if args.out:
-        try:
-            result.to_npz(args.out)
-        except OSError as exc:
-            raise UsageError(f"cannot write {args.out}: {exc.strerror or exc}") from None
+        result.to_npz(args.out)  # atomic: whole or not at all
     err = result.curvature_error()
     if args.json:
         report = {
@@ -62,8 +62,10 @@ def _analyze(args: argparse.Namespace) -> int:
             "curvature_method": result.curvature.method,
             "max_residual": result.eigenbasis.max_residual,
         }
-        json.dump(report, sys.stdout)
-        sys.stdout.write("\n")
+        reasons = {f"curvature_error.{key}": "the estimate or the exact curvature is not "
+                   "finite on r < 4.5 mm (relative error undefined)" for key in (err or {})}
+        reasons["max_residual"] = "a residual is not finite (the eigensolve did not converge)"
+        sys.stdout.write(strict_json(report, reasons) + "\n")
     elif not args.out:
         lam = result.eigenbasis.values
         lines = [
@@ -90,9 +92,12 @@ def _distance(args: argparse.Namespace) -> int:
     db = b.shape_dna(args.field)
     most = min(len(da), len(db))
     n = most if args.n is None else args.n
+    if most < 1:
+        raise UsageError("these two files have no shape-DNA entries to compare")
     if not 1 <= n <= most:
-        raise UsageError(f"--n must be from 1 to {most} for these two files, got {n}")
+        raise UsageError(f"--n = {n} is outside the allowed range 1–{most} (entries both "
+                         "files support)")
     d = dna_distance(da[:n], db[:n])
-    json.dump({"distance": d, "field": args.field, "n": n}, sys.stdout)
-    sys.stdout.write("\n")
+    sys.stdout.write(strict_json({"distance": d, "field": args.field, "n": n},
+                                 {"distance": "a shape-DNA entry is not finite"}) + "\n")
     return 0

@@ -13,11 +13,12 @@ from __future__ import annotations
 import argparse
 import math
 import os
-from pathlib import Path
 
 from ..analysis import Settings
+from ..atomic import check_target
 from ..curvature import ESTIMATORS
 from ..eigen import DEFAULT_SOLVER, SOLVERS
+from ..limits import SETTING_LIMITS, limits_table
 from ..mesh import DENSITIES, grid_for_density
 from ..model import PARAM_NAMES, PRESETS
 from ..operators import BOUNDARY_CONDITIONS
@@ -33,6 +34,7 @@ __all__ = [
     "add_analysis_options",
     "settings_from_args",
     "check_writable",
+    "limits_epilog",
 ]
 
 
@@ -92,18 +94,20 @@ def add_surface_options(p: argparse.ArgumentParser) -> None:
     """The options that make the surface: model parameters, mesh, noise, motion."""
     p.add_argument("--preset", default="A", choices=sorted(PRESETS), help="parameter preset")
     p.add_argument("--set", dest="sets", action="append", type=parse_assignment, default=[],
-                   metavar="NAME=VALUE", help=f"change a parameter ({', '.join(PARAM_NAMES)})")
+                   metavar="NAME=VALUE", help=f"change a parameter ({', '.join(PARAM_NAMES)}; ranges below)")
     dens = p.add_mutually_exclusive_group()
     dens.add_argument("--density", type=int, help=f"vertices: {', '.join(map(str, DENSITIES))}")
-    dens.add_argument("--grid", type=int, help="lattice steps across the radius (2-400)")
-    p.add_argument("--snr", type=number, help="awgn noise, dB (default: no noise)")
+    dens.add_argument("--grid", type=int, help="lattice steps across the radius "
+                      f"({SETTING_LIMITS['grid'].range_text()})")
+    p.add_argument("--snr", type=number, help=f"awgn noise, {SETTING_LIMITS['snr'].range_text()} "
+                   "(default: no noise)")
     p.add_argument("--snr-mode", default="default", choices=["default", "measured"])
-    p.add_argument("--seed", type=int, default=0, help="noise and start-vector seed")
+    p.add_argument("--seed", type=int, default=0, help=f"noise and start-vector seed ({SETTING_LIMITS['seed'].range_text()})")
     p.add_argument("--rotate", type=triple, default=(0.0, 0.0, 0.0), metavar="RX,RY,RZ",
-                   help="Euler angles in degrees (about x, then y, then z)")
+                   help="Euler angles in degrees (about x, then y, then z; each ±360)")
     p.add_argument("--translate", type=triple, default=(0.0, 0.0, 0.0), metavar="TX,TY,TZ",
-                   help="translation, mm")
-    p.add_argument("--scale", type=number, default=1.0, metavar="V", help="uniform scale")
+                   help="translation, mm (each ±1000 × aperture × scale)")
+    p.add_argument("--scale", type=number, default=1.0, metavar="V", help=f"uniform scale ({SETTING_LIMITS['scale'].range_text()})")
 
 
 def add_analysis_options(p: argparse.ArgumentParser, k: int = 100) -> None:
@@ -113,7 +117,8 @@ def add_analysis_options(p: argparse.ArgumentParser, k: int = 100) -> None:
                    help="curvature estimator (default jet)")
     p.add_argument("--curvature-option", dest="curv_opts", action="append", default=[],
                    type=curvature_option, metavar="NAME=VALUE",
-                   help="estimator option, e.g. rings=4 (jet) or radius=5 (igl)")
+                   help="estimator option, e.g. rings=4 (jet: rings 1-12, degree 2-5, "
+                   "width 0.25-10) or radius=5 (igl: 2-12)")
     p.add_argument("--boundary", default="neumann", choices=BOUNDARY_CONDITIONS)
     p.add_argument("--solver", default=DEFAULT_SOLVER, choices=SOLVERS,
                    help=f"eigensolver (default {DEFAULT_SOLVER})")
@@ -138,8 +143,19 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
     )
 
 
-def check_writable(path: str) -> None:
-    """Raise :class:`UsageError` unless ``path``'s folder exists and is writable."""
-    parent = Path(path).expanduser().resolve().parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise UsageError(f"cannot write {path}: {parent} is not a writable directory")
+def check_writable(path: str, suffixes: tuple[str, ...] = (".npz",)) -> None:
+    """Raise ``ValueError`` unless ``path`` names a file with an allowed extension in a
+    writable folder (before any work is done; the write itself is atomic)."""
+    target = check_target(path, suffixes)
+    if not os.access(target.parent, os.W_OK):
+        raise UsageError(f"cannot write {path}: {target.parent} is not a writable directory")
+
+
+def limits_epilog() -> str:
+    """The allowed ranges (:mod:`lbcore.limits`), for a command's ``--help``."""
+    rows = limits_table()
+    width = max(len(name) for name, _ in rows)
+    lines = ["allowed ranges (A = aperture, 5 mm; a value outside is refused, "
+             "exit status 2):"]
+    lines += [f"  {name.ljust(width)}  {text}" for name, text in rows]
+    return "\n".join(lines)

@@ -15,6 +15,8 @@ once per installation, ~0.1 s to load in a new process.
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
@@ -176,6 +178,37 @@ def _cholesky_solve(a, rhs, p, diag):  # pragma: no cover - compiled
     return True
 
 
+def _check_inputs(xyz, nbr, sel, normals, e1, e2, scale, sigma, exponents) -> None:
+    """The compiled loop indexes without bounds checks: check what it will read.
+
+    Raises
+    ------
+    ValueError
+        For shapes that do not agree, indices outside the mesh, non-finite
+        coordinates or a non-positive length scale.
+    """
+    xyz, nbr, sel = np.asarray(xyz), np.asarray(nbr), np.asarray(sel)
+    if xyz.ndim != 2 or xyz.shape[0] != 3:
+        raise ValueError(f"xyz must have shape (3, n), got {xyz.shape}")
+    n = xyz.shape[1]
+    b = len(sel)
+    if nbr.ndim != 2 or nbr.shape[0] != n or np.shape(normals) != (n, 3):
+        raise ValueError("nbr and normals must have one row a vertex")
+    if np.shape(e1) != (b, 3) or np.shape(e2) != (b, 3) or sel.ndim != 1:
+        raise ValueError("sel, e1 and e2 must have one row a fitted vertex")
+    if len(exponents) != 2 or len(exponents[0]) != len(exponents[1]) or not len(exponents[0]):
+        raise ValueError("exponents must be two arrays of one length")
+    if b and (sel.min() < 0 or sel.max() >= n):
+        raise ValueError(f"sel must hold vertex indices from 0 to {n - 1}")
+    rows = nbr[sel] if b else nbr[:0]
+    if rows.size and (rows.min() < -1 or rows.max() >= n):
+        raise ValueError(f"nbr must hold vertex indices from 0 to {n - 1} or -1")
+    if not (math.isfinite(scale) and scale > 0 and math.isfinite(sigma) and sigma > 0):
+        raise ValueError("scale and sigma must be finite and > 0")
+    if not np.all(np.isfinite(xyz)):
+        raise ValueError("coordinates must be finite")
+
+
 def weighted_jets(xyz: np.ndarray, nbr: np.ndarray, sel: np.ndarray, normals: np.ndarray,
                   e1: np.ndarray, e2: np.ndarray, scale: float, sigma: float,
                   exponents: tuple[np.ndarray, np.ndarray], ridge: float,
@@ -209,6 +242,7 @@ def weighted_jets(xyz: np.ndarray, nbr: np.ndarray, sel: np.ndarray, normals: np
     ndarray, shape (b, 5)
         ``w_u, w_v, w_uu, w_uv, w_vv`` at each vertex (the second ones in mm⁻¹).
     """
+    _check_inputs(xyz, nbr, sel, normals, e1, e2, scale, sigma, exponents)
     out = np.empty((len(sel), 5))
     # No copies of the whole-mesh arrays (this runs once a chunk): they are passed as
     # they are when already contiguous float64 / int64, as _fit_jets makes them.

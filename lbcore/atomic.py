@@ -1,0 +1,156 @@
+"""Output files written whole or not at all, to names that say what they are.
+
+:func:`atomic_write` writes to a temporary file in the target's folder and renames
+it over the target once everything is on disk, so a full disk, a killed process
+or an exception leaves the old file (or none), never a partial one. The target
+must name a file (not a directory) with one of the extensions the caller allows;
+nothing is ever appended to a name the user gave.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import IO
+
+__all__ = ["OutputError", "check_target", "atomic_write", "atomic_write_text", "strict_json"]
+
+
+class OutputError(ValueError):
+    """An output that cannot be written (one line, naming the file and the reason)."""
+
+
+def check_target(path: str | os.PathLike, suffixes: Iterable[str]) -> Path:
+    """The target as a ``Path`` if it can be written to: a file name with a known extension.
+
+    Parameters
+    ----------
+    path : path-like
+    suffixes : iterable of str
+        Allowed extensions with their dot (``".npz"``), compared case-insensitively.
+
+    Raises
+    ------
+    OutputError
+        If ``path`` is a directory, lacks an allowed extension, or its folder does
+        not exist.
+    """
+    target = Path(path).expanduser()
+    allowed = tuple(s.lower() for s in suffixes)
+    if target.is_dir() or str(path).endswith(os.sep):
+        raise OutputError(f"cannot write {path}: it is a directory, not a file name")
+    if target.suffix.lower() not in allowed:
+        raise OutputError(f"cannot write {path}: the file name must end in "
+                          f"{' or '.join(allowed)}")
+    if not target.parent.is_dir():
+        raise OutputError(f"cannot write {path}: {target.parent} is not a directory")
+    return target
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None],
+                 suffixes: Iterable[str]) -> Path:
+    """Write ``path`` through ``write(file)`` into a temporary file, then rename it.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to (re)place.
+    write : callable
+        Writes the content to the binary file object it is given.
+    suffixes : iterable of str
+        Allowed extensions (see :func:`check_target`).
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    OutputError
+        For a target :func:`check_target` refuses, or any failure to write (a
+        read-only folder, a full disk): the message names the file and the reason;
+        the temporary file is removed and the target is left as it was.
+    """
+    target = check_target(path, suffixes)
+    tmp: str | None = None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part",
+                                   dir=target.parent)
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, target)
+        tmp = None
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+    return target
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, suffixes: Iterable[str]) -> Path:
+    """:func:`atomic_write` of a UTF-8 text."""
+    return atomic_write(path, lambda fh: fh.write(text.encode("utf-8")), suffixes)
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where the system tells (Linux)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: set and put back at once
+    os.umask(mask)
+    return mask
+
+
+def _finite(value: object, where: str, nulls: dict[str, str],
+            reasons: dict[str, str]) -> object:
+    if isinstance(value, float) and not math.isfinite(value):
+        nulls[where] = reasons.get(where, f"not a finite number ({value!r})")
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v, f"{where}.{k}" if where else str(k), nulls, reasons)
+                for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v, f"{where}[{i}]", nulls, reasons) for i, v in enumerate(value)]
+    if hasattr(value, "item") and hasattr(value, "dtype"):  # a numpy scalar
+        return _finite(value.item(), where, nulls, reasons)
+    return value
+
+
+def strict_json(data: dict, reasons: dict[str, str] | None = None, **dump: object) -> str:
+    """``data`` as strict JSON: every NaN or infinity becomes ``null``, and says why.
+
+    Parameters
+    ----------
+    data : dict
+        A JSON-ready object (numbers, strings, lists, dicts; numpy scalars too).
+    reasons : dict of str to str, optional
+        Why a value may be missing, by its path (``"curvature_error.mean_rel_rms"``).
+    **dump
+        Passed to ``json.dumps`` (``indent=2``).
+
+    Returns
+    -------
+    str
+        The JSON text; if any value was replaced, a top-level ``"null_reasons"``
+        object maps each replaced value's path to the reason.
+    """
+    nulls: dict[str, str] = {}
+    clean = _finite(data, "", nulls, reasons or {})
+    if nulls:
+        clean = {**clean, "null_reasons": nulls}  # type: ignore[dict-item]
+    return json.dumps(clean, allow_nan=False, **dump)
