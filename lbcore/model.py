@@ -12,7 +12,7 @@ outwards), so the undeformed cornea has ``H > 0`` and ``K > 0``.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 

@@ -94,7 +94,8 @@ def add_surface_options(p: argparse.ArgumentParser) -> None:
     """The options that make the surface: model parameters, mesh, noise, motion."""
     p.add_argument("--preset", default="A", choices=sorted(PRESETS), help="parameter preset")
     p.add_argument("--set", dest="sets", action="append", type=parse_assignment, default=[],
-                   metavar="NAME=VALUE", help=f"change a parameter ({', '.join(PARAM_NAMES)}; ranges below)")
+                   metavar="NAME=VALUE",
+                   help=f"change a parameter ({', '.join(PARAM_NAMES)}; ranges below)")
     dens = p.add_mutually_exclusive_group()
     dens.add_argument("--density", type=int, help=f"vertices: {', '.join(map(str, DENSITIES))}")
     dens.add_argument("--grid", type=int, help="lattice steps across the radius "
@@ -102,12 +103,14 @@ def add_surface_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--snr", type=number, help=f"awgn noise, {SETTING_LIMITS['snr'].range_text()} "
                    "(default: no noise)")
     p.add_argument("--snr-mode", default="default", choices=["default", "measured"])
-    p.add_argument("--seed", type=int, default=0, help=f"noise and start-vector seed ({SETTING_LIMITS['seed'].range_text()})")
+    p.add_argument("--seed", type=int, default=0, help="noise and start-vector seed "
+                   f"({SETTING_LIMITS['seed'].range_text()})")
     p.add_argument("--rotate", type=triple, default=(0.0, 0.0, 0.0), metavar="RX,RY,RZ",
                    help="Euler angles in degrees (about x, then y, then z; each ±360)")
     p.add_argument("--translate", type=triple, default=(0.0, 0.0, 0.0), metavar="TX,TY,TZ",
                    help="translation, mm (each ±1000 × aperture × scale)")
-    p.add_argument("--scale", type=number, default=1.0, metavar="V", help=f"uniform scale ({SETTING_LIMITS['scale'].range_text()})")
+    p.add_argument("--scale", type=number, default=1.0, metavar="V",
+                   help=f"uniform scale ({SETTING_LIMITS['scale'].range_text()})")
 
 
 def add_analysis_options(p: argparse.ArgumentParser, k: int = 100) -> None:
@@ -145,7 +148,8 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
 
 def check_writable(path: str, suffixes: tuple[str, ...] = (".npz",)) -> None:
     """Raise ``ValueError`` unless ``path`` names a file with an allowed extension in a
-    writable folder (before any work is done; the write itself is atomic)."""
+    writable folder (before any work is done; the write itself is atomic).
+    """
     target = check_target(path, suffixes)
     if not os.access(target.parent, os.W_OK):
         raise UsageError(f"cannot write {path}: {target.parent} is not a writable directory")
