@@ -147,8 +147,10 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
 
 
 def check_writable(path: str, suffixes: tuple[str, ...] = (".npz",)) -> None:
-    """Raise ``ValueError`` unless ``path`` names a file with an allowed extension in a
-    writable folder (before any work is done; the write itself is atomic).
+    """Raise ``ValueError`` unless ``path`` can be written to.
+
+    A file name with an allowed extension in a writable folder; checked before any
+    work is done (the write itself is atomic).
     """
     target = check_target(path, suffixes)
     if not os.access(target.parent, os.W_OK):
