@@ -174,8 +174,43 @@ def serve(conn) -> None:
     """The engine process: run jobs from ``conn``, send back every stage.
 
     A ``None`` job ends the process. Between stages, a newer job waiting in the
-    pipe replaces the current one.
+    pipe replaces the current one. The process ignores SIGINT (a Ctrl+C in the
+    terminal reaches the whole process group; the window stops it), dies with
+    its parent (Linux's parent-death signal, and a watchdog elsewhere), and
+    ends quietly when the pipe closes.
     """
+    _follow_parent()
+    try:
+        _serve_jobs(conn)
+    except (EOFError, BrokenPipeError, ConnectionResetError):
+        log.debug("the window's end of the pipe closed; the engine stops")
+
+
+def _follow_parent() -> None:
+    """Ignore SIGINT; end this process when the parent process ends."""
+    import ctypes
+    import os
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the watchdog alone
+        pass
+    if os.getppid() != parent:  # the parent went before the signal was armed
+        os._exit(0)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+
+
+def _serve_jobs(conn) -> None:
     # It runs at normal priority: since the window renders on a thread of its own it
     # needs little CPU, and at nice 10 (session 2) a geometry change at 20,081
     # vertices took 14.3 s instead of 10.8 s on this shared machine, stalls no shorter.

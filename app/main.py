@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -64,6 +65,26 @@ def _initial_state(args: argparse.Namespace):
     return st
 
 
+def _close_on_signals(window) -> None:
+    """SIGTERM and SIGINT close the window as its close button does (the engine too).
+
+    Python runs signal handlers only between bytecodes, which Qt's event loop
+    never executes by itself: a timer gives the interpreter a turn five times a
+    second.
+    """
+    from PySide6.QtCore import QTimer
+
+    def close(signum: int, frame) -> None:
+        log.info("signal %d: closing", signum)
+        window.close()
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, close)
+    tick = QTimer(window)
+    tick.timeout.connect(lambda: None)
+    tick.start(200)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the viewer; returns the exit status."""
     args = _parser().parse_args(argv)
@@ -83,10 +104,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
+    from .control_ranges import check_fits
+    from .controls import ControlPanel
     from .window import MainWindow
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
+    try:
+        check_fits(state, ControlPanel())  # a value no control can show: refused, not clamped
+    except ValueError as exc:
+        print(f"lbviewer: error: {exc}", file=sys.stderr)
+        return 2
     window = MainWindow(state)
+    _close_on_signals(window)
     if args.session:
         try:
             window.load_session(args.session)

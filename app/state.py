@@ -7,12 +7,12 @@ state plus view settings, saved as JSON.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 from lbcore import PARAM_NAMES, PRESETS, CorneaParams, Settings
 from lbcore.curvature import ESTIMATORS
+from lbcore.limits import SETTING_LIMITS, Limit, check_settings
 
 __all__ = ["ViewerState", "VIEWER_PRESETS", "FIELD_NAMES", "SESSION_FORMAT", "save_session",
            "load_session"]
@@ -92,6 +92,9 @@ class ViewerState:
     def from_json(cls, data: dict) -> ViewerState:
         """Rebuild from :meth:`to_json` output, checking every field.
 
+        Every value is checked against :mod:`lbcore.limits` (the same ranges and
+        words as the CLI) and the whole state is validated before it is returned.
+
         Raises
         ------
         ValueError
@@ -111,50 +114,129 @@ class ViewerState:
         bad = sorted(set(p) - allowed)
         if bad:
             raise ValueError(f"unknown parameter {bad[0]!r}")
-        for key, value in p.items():
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise ValueError(f"parameter {key} must be a number")
-        params = CorneaParams(**{**PRESETS["A"].as_dict(), **p})
-        out = cls(params=params)
+        params = CorneaParams(**{**PRESETS["A"].as_dict(), **p})  # checked by the limits
+        values: dict[str, object] = {}
         for key, value in raw.items():
-            default = getattr(out, key)
-            if isinstance(default, tuple):
+            default = getattr(ViewerState(), key)
+            if key in _TRIPLES:
                 if not isinstance(value, list) or len(value) != 3:
-                    raise ValueError(f"{key} must be a list of three numbers")
-                value = tuple(float(v) for v in value)
+                    raise ValueError(f"{key} = {_short(value)} must be a list of three numbers")
+                # each a finite number here; the range (relative to the size) in validate()
+                value = tuple(float(Limit(key, -1e300, 1e300).check(v)) for v in value)
             elif isinstance(default, bool):
                 if not isinstance(value, bool):
-                    raise ValueError(f"{key} must be true or false")
-            elif isinstance(default, (int, float)):
-                if not isinstance(value, (int, float)) or isinstance(value, bool) \
-                        or not math.isfinite(value):
-                    raise ValueError(f"{key} must be a number")
-                value = type(default)(value)
+                    raise ValueError(f"{key} = {_short(value)} must be true or false")
+            elif key in _NUMBERS:
+                value = _NUMBERS[key].check(value)
+                value = int(value) if isinstance(default, int) else float(value)
             elif isinstance(default, str) and not isinstance(value, str):
-                raise ValueError(f"{key} must be a string")
-            out = replace(out, **{key: value})
+                raise ValueError(f"{key} = {_short(value)} must be a string")
+            values[key] = value
+        out = replace(cls(params=params), **values)
         out.validate()
         return out
 
     def validate(self) -> None:
-        """Check the non-model settings.
+        """Check the whole state: the engine's limits and the viewer's own.
 
         Raises
         ------
         ValueError
+            In the words of :mod:`lbcore.limits`.
         """
-        if not 4 <= self.grid <= 200:
-            raise ValueError(f"grid must be from 4 to 200 steps, got {self.grid}")
+        _NUMBERS["grid"].check(self.grid)
         if self.curvature not in ESTIMATORS:
             raise ValueError(f"unknown curvature estimator {self.curvature!r}")
-        if self.field not in ("gaussian", "mean", "thickness"):
+        if self.field not in FIELD_NAMES:
             raise ValueError(f"unknown field {self.field!r}")
-        if not 2 <= self.kmax <= 500:
-            raise ValueError(f"kmax must be from 2 to 500, got {self.kmax}")
-        if not 1 <= self.k <= self.kmax:
-            raise ValueError(f"k must be from 1 to kmax={self.kmax}, got {self.k}")
-        if not self.scale > 0:
-            raise ValueError("scale must be > 0")
+        _NUMBERS["kmax"].check(self.kmax)
+        Limit("k", 1, self.kmax, "whole eigenvectors, at most kmax", integer=True).check(self.k)
+        check_settings(self.settings())
+
+
+#: The viewer's numeric settings and their ranges (grid and kmax: what its controls offer).
+_NUMBERS: dict[str, Limit] = {
+    "grid": Limit("grid", 4, 200, "whole lattice steps across the radius", integer=True),
+    "snr_db": Limit("snr_db", 0.0, 300.0, "dB"),
+    "seed": SETTING_LIMITS["seed"],
+    "scale": SETTING_LIMITS["scale"],
+    "kmax": Limit("kmax", 2, 500, "whole eigenpairs", integer=True),
+    "k": Limit("k", 1, 500, "whole eigenvectors", integer=True),
+}
+_TRIPLES = ("rotate", "translate")
+
+#: A session file larger than this is refused before it is read, bytes.
+SESSION_MAX_BYTES = 1_000_000
+
+#: Nesting deeper than this is refused before the JSON is parsed (a session needs 3).
+SESSION_MAX_DEPTH = 32
+
+
+def _short(value: object) -> str:
+    text = json.dumps(value) if isinstance(value, (list, dict, str, bool)) else repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _depth(text: str) -> int:
+    """The deepest nesting of ``[`` and ``{`` outside strings (a scan, no recursion)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for ch in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if deepest > SESSION_MAX_DEPTH:
+                    return deepest
+        elif ch in "]}":
+            depth -= 1
+    return deepest
+
+
+def _check_view(view: object) -> dict:
+    """The view part of a session, checked whole: booleans and a camera of finite triples.
+
+    Raises
+    ------
+    ValueError
+    """
+    if not isinstance(view, dict):
+        raise ValueError("'view' must be an object")
+    unknown = sorted(set(view) - {"top_view", "lock_ranges", "camera"})
+    if unknown:
+        raise ValueError(f"unknown view setting {unknown[0]!r}")
+    out: dict = {}
+    for key in ("top_view", "lock_ranges"):
+        if key in view:
+            if not isinstance(view[key], bool):
+                raise ValueError(f"{key} = {_short(view[key])} must be true or false")
+            out[key] = view[key]
+    if "camera" in view:
+        cam = view["camera"]
+        if not isinstance(cam, dict) or set(cam) != {"position", "focal_point", "view_up"}:
+            raise ValueError("camera must be an object with position, focal_point and view_up")
+        coordinate = Limit("camera", -1e6, 1e6, "mm, each coordinate")
+        checked = {}
+        for key, triple in cam.items():
+            if not isinstance(triple, list) or len(triple) != 3:
+                raise ValueError(f"camera {key} = {_short(triple)} must be a list of three "
+                                 "numbers")
+            checked[key] = [float(coordinate.check(v)) for v in triple]
+        if max(abs(v) for v in checked["view_up"]) == 0 or \
+                checked["position"] == checked["focal_point"]:
+            raise ValueError("camera: view_up must not be zero and position must differ "
+                             "from focal_point")
+        out["camera"] = checked
+    return out
 
 
 def save_session(path: str | Path, state: ViewerState, view: dict) -> None:
@@ -170,26 +252,50 @@ def save_session(path: str | Path, state: ViewerState, view: dict) -> None:
 
 
 def load_session(path: str | Path) -> tuple[ViewerState, dict]:
-    """Read a session file.
+    """Read a session file, checked whole before anything is returned.
+
+    The file's size (:data:`SESSION_MAX_BYTES`) and nesting depth
+    (:data:`SESSION_MAX_DEPTH`) are checked before it is parsed; then the state
+    (:meth:`ViewerState.from_json`) and the view settings: a caller that applies
+    the result only after this returns changes nothing when it fails.
 
     Raises
     ------
     ValueError
-        If the file is unreadable, not JSON, not an lbviewer session, or invalid.
+        One line naming the file and the problem.
     """
     try:
-        doc = json.loads(Path(path).read_text())
+        size = Path(path).stat().st_size
+        if size > SESSION_MAX_BYTES:
+            raise ValueError(f"{path} is {size:,} bytes; a session has at most "
+                             f"{SESSION_MAX_BYTES:,}")
+        with open(path, "rb") as fh:
+            data = fh.read(SESSION_MAX_BYTES + 1)
+        text = data.decode("utf-8")
     except OSError as exc:
         raise ValueError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError):
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a JSON file (not UTF-8 text)") from None
+    if len(data) > SESSION_MAX_BYTES:
+        raise ValueError(f"{path} is larger than a session ({SESSION_MAX_BYTES:,} bytes)")
+    if _depth(text) > SESSION_MAX_DEPTH:
+        raise ValueError(f"{path} nests deeper than {SESSION_MAX_DEPTH} levels; not a session")
+    try:
+        doc = json.loads(text, parse_constant=_refuse_constant)
+    except (json.JSONDecodeError, RecursionError, ValueError):
         raise ValueError(f"{path} is not a JSON file") from None
     if not isinstance(doc, dict) or doc.get("format") != SESSION_FORMAT:
         raise ValueError(f"{path} is not an lbviewer session ({SESSION_FORMAT})")
-    view = doc.get("view", {})
-    if not isinstance(view, dict):
-        raise ValueError(f"{path}: 'view' must be an object")
+    unknown = sorted(set(doc) - {"format", "state", "view"})
+    if unknown:
+        raise ValueError(f"{path}: unknown entry {unknown[0]!r}")
     try:
         state = ViewerState.from_json(doc.get("state"))
-    except (TypeError, ValueError) as exc:
+        view = _check_view(doc.get("view", {}))
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"{path}: {exc}") from None
     return state, view
+
+
+def _refuse_constant(name: str) -> float:
+    raise ValueError(f"{name} is not JSON")

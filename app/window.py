@@ -40,6 +40,7 @@ from lbcore.analysis import field_values
 from lbcore.mesh import lattice_subset
 from lbcore.spectral import dna_distance, reconstruct, shape_dna
 
+from .control_ranges import check_fits
 from .controls import ControlPanel
 from .spectrum import SpectrumPanel
 from .state import FIELD_NAMES, VIEWER_PRESETS, ViewerState, load_session, save_session
@@ -559,7 +560,8 @@ class MainWindow(QMainWindow):
 
     def load_session(self, path: str | Path) -> None:
         """Read a session; a bad file raises ``ValueError`` and changes nothing."""
-        state, view = load_session(path)
+        state, view = load_session(path)  # checked whole, view included
+        check_fits(state, self.controls)  # a value no control can show: refused, not clamped
         self.base = state
         self.controls.set_state(state)
         self.top_action.setChecked(bool(view.get("top_view", False)))

@@ -18,7 +18,8 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import IO
 
-__all__ = ["OutputError", "check_target", "atomic_write", "atomic_write_text", "strict_json"]
+__all__ = ["OutputError", "check_target", "atomic_write", "atomic_write_text", "strict_json",
+           "probe_folder"]
 
 
 class OutputError(ValueError):
@@ -50,6 +51,26 @@ def check_target(path: str | os.PathLike, suffixes: Iterable[str]) -> Path:
     if not target.parent.is_dir():
         raise OutputError(f"cannot write {path}: {target.parent} is not a directory")
     return target
+
+
+def probe_folder(folder: str | os.PathLike, shown: str | os.PathLike | None = None) -> None:
+    """Check that a file can be created in ``folder`` (by creating and removing one).
+
+    Permissions alone do not tell (a read-only file system, or running as root);
+    this asks the file system itself, before any long computation.
+
+    Raises
+    ------
+    OutputError
+        Naming ``shown`` (default: the folder) and the reason.
+    """
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".lbcore-probe.", dir=folder)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise OutputError(f"cannot write {shown or folder}: {folder} is not writable "
+                          f"({exc.strerror or exc})") from None
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None],

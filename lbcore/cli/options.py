@@ -12,10 +12,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 
 from ..analysis import Settings
-from ..atomic import check_target
+from ..atomic import check_target, probe_folder
 from ..curvature import ESTIMATORS
 from ..eigen import DEFAULT_SOLVER, SOLVERS
 from ..limits import SETTING_LIMITS, limits_table
@@ -153,8 +152,7 @@ def check_writable(path: str, suffixes: tuple[str, ...] = (".npz",)) -> None:
     work is done (the write itself is atomic).
     """
     target = check_target(path, suffixes)
-    if not os.access(target.parent, os.W_OK):
-        raise UsageError(f"cannot write {path}: {target.parent} is not a writable directory")
+    probe_folder(target.parent, path)
 
 
 def limits_epilog() -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
+from ..limits import SETTING_LIMITS, Limit
 from ..mesh import DENSITIES, grid_for_density
 from ..model import PRESETS
 from .options import UsageError, number, parse_assignment
@@ -46,6 +47,12 @@ def _curvature_table(args: argparse.Namespace) -> int:
     except ValueError:
         raise UsageError("--grids takes integers and --snrs numbers or 'clean', "
                          "comma-separated") from None
+    for g in grids:
+        SETTING_LIMITS["grid"].check(g)
+    for snr in snrs:
+        if snr is not None:
+            SETTING_LIMITS["snr"].check(snr)
+    SETTING_LIMITS["seed"].check(args.seed)
     print(format_markdown(curvature_table(grids, snrs, seed=args.seed)))
     return 0
 
@@ -54,10 +61,13 @@ def _figure(args: argparse.Namespace) -> int:
     from ..mesh import disk_mesh
     from ..paper.figures import FigureOptions, make_figures
 
-    if args.jobs < 1:
-        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
-    if args.steps < 2:
-        raise UsageError(f"--steps must be >= 2, got {args.steps}")
+    Limit("jobs", 1, 64, "whole processes", integer=True).check(args.jobs)
+    Limit("steps", 2, 1000, "whole samples", integer=True).check(args.steps)
+    SETTING_LIMITS["seed"].check(args.seed)
+    if args.snr is not None:
+        SETTING_LIMITS["snr"].check(args.snr)
+    if args.grid is not None:
+        SETTING_LIMITS["grid"].check(args.grid)
     params = PRESETS["A"].with_values(**dict(args.sets)) if args.sets else PRESETS["A"]
     grid = (grid_for_density(args.density) if args.density is not None
             else args.grid if args.grid is not None else 80)

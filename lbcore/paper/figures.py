@@ -9,7 +9,7 @@ Independent surfaces run in parallel processes (``jobs``).
 from __future__ import annotations
 
 import csv
-import json
+import io
 import logging
 import sys
 from collections.abc import Callable, Iterable, Sequence
@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import FIELDS, Settings, analyze, build_surface
+from ..atomic import atomic_write, atomic_write_text, probe_folder, strict_json
 from ..curvature import estimate_curvature
 from ..eigen import slicing
 from ..model import PRESETS, CorneaParams, evaluate
@@ -125,16 +126,16 @@ def _map(fn: Callable, items: Sequence, jobs: int, progress: Progress) -> list:
 
 
 def _write_json(path: Path, data: object) -> Path:
-    path.write_text(json.dumps(data, indent=2) + "\n")
-    return path
+    """Strict JSON (no NaN: ``null`` and a reason), written atomically."""
+    return atomic_write_text(path, strict_json(data, indent=2) + "\n", (".json",))
 
 
 def _write_csv(path: Path, header: Sequence[str], rows: Iterable[Sequence]) -> Path:
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        w.writerows(rows)
-    return path
+    text = io.StringIO(newline="")
+    w = csv.writer(text)
+    w.writerow(header)
+    w.writerows(rows)
+    return atomic_write_text(path, text.getvalue(), (".csv",))
 
 
 def _clim(values: np.ndarray, symmetric: bool = False) -> tuple[float, float]:
@@ -377,7 +378,7 @@ def figure_4(out: Path, opt: FigureOptions) -> list[Path]:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     png = out / "fig4.png"
-    fig.savefig(png, dpi=160)
+    atomic_write(png, lambda fh: fig.savefig(fh, format="png", dpi=160), (".png",))
     plt.close(fig)
     steps_rel = {name: float(np.max(np.abs(np.diff(dist[name]))) / max(dist[name].max(), 1e-300))
                  for name in FIELDS}
@@ -468,10 +469,13 @@ def make_figures(which: str, out: str | Path, options: FigureOptions) -> list[Pa
         if name not in FIGURES:
             raise ValueError(f"unknown figure {name!r}; allowed: 1-6 or all")
     folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"cannot write into {folder}: it is a file, not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ValueError(f"cannot create {folder}: {exc.strerror or exc}") from None
+    probe_folder(folder)  # before the long computations, not after them
     written = []
     for name in names:
         written += FIGURES[name](folder, options)

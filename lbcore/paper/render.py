@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_write
+
 __all__ = ["Panel", "render_panel", "save_page"]
 
 
@@ -121,7 +123,8 @@ def save_page(
     if suptitle:
         fig.suptitle(suptitle, fontsize=13)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=160)
-    plt.close(fig)
+    try:
+        path = atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=160), (".png",))
+    finally:
+        plt.close(fig)
     return path
