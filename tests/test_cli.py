@@ -65,7 +65,7 @@ def test_paper_density_and_distance_between_moved_copies(tmp_path):
         (["analyze", "--density", "1000"], "density must be one of 5025, 20081, 45225"),
         (["analyze", "--grid", "8", "--k", "197"], "k must be an integer from 1 to 196"),
         (["analyze", "--k", "x"], "invalid int value"),
-        (["analyze", "--out", "/nonexistent/dir/a.npz"], "not a writable directory"),
+        (["analyze", "--out", "/nonexistent/dir/a.npz"], "is not a directory"),
         (["distance", "/nonexistent.npz", "/nonexistent.npz"], "no such file"),
         (["analyze", "--curvature", "magic"], "invalid choice"),
     ],

@@ -93,11 +93,11 @@ def test_invariant_to_rigid_motion_and_equivariant_to_scaling(method):
 def test_jet_options_and_errors():
     s = model_surface(PRESETS["A"], 10, None)
     assert jet_curvature(s.vertices, s.faces, rings=3, degree=2).method == "jet(rings=3, degree=2)"
-    with pytest.raises(ValueError, match="degree must be 2 to 5"):
+    with pytest.raises(ValueError, match="degree = 7 is outside the allowed range 2–5"):
         jet_curvature(s.vertices, s.faces, rings=2, degree=7)
     with pytest.raises(ValueError, match="unknown curvature method 'best'"):
         estimate_curvature(s.vertices, s.faces, "best")
-    with pytest.raises(ValueError, match="bad option"):
+    with pytest.raises(ValueError, match="unknown option 'rings' for curvature method 'edge'"):
         estimate_curvature(s.vertices, s.faces, "edge", rings=3)
 
 

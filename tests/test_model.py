@@ -65,10 +65,10 @@ def test_test_a_signs_and_thickness():
     [
         ({"qx": 2.0}, "qx"),
         ({"ry": 3.0}, "qy"),
-        ({"rx": -1.0}, "rx must be > 0"),
-        ({"sigma_y": 0.0}, "sigma_y must be > 0"),
-        ({"h0": float("nan")}, "h0 must be a finite"),
-        ({"h0": 0.6}, "h0"),
+        ({"rx": -1.0}, "rx = -1 is outside the allowed range 0.5–5000 "),
+        ({"sigma_y": 0.0}, "sigma_y = 0 is outside the allowed range 0.05–500 "),
+        ({"h0": float("nan")}, "h0 = nan is outside the allowed range -5–below 0.5 "),
+        ({"h0": 0.6}, "h0 = 0.6 is outside"),
     ],
 )
 def test_invalid_parameters_name_the_culprit(changes, words):

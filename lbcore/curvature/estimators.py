@@ -558,11 +558,13 @@ def jet_curvature(
     ``K = (w_uu w_vv − w_uv²) / (1 + w_u² + w_v²)²`` and ``H`` is the graph's mean
     curvature, so the tilt of the normal estimate costs nothing.
     """
+    given = {"degree": degree, "width": width} | ({} if rings is None else {"rings": rings})
+    checked = check_curvature_options("jet", given, len(vertices))
+    degree, width = int(checked["degree"]), float(checked["width"])
     edges = _edges(faces)
     if rings is None:  # ours to choose: within the memory budget too
         rings = min(auto_rings(vertices, faces, edges=edges), max_rings(len(vertices)))
-    else:
-        rings = int(check_curvature_options("jet", {"rings": rings}, len(vertices))["rings"])
+    rings = int(checked.get("rings", rings))
     derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width, edges=edges)
     k, h = _graph_curvature(derivs)
     return _from_gaussian_mean(k, h, f"jet(rings={rings}, degree={degree})")

@@ -1,0 +1,431 @@
+"""Fuzz the engine's entry points with generated bad input; report how each case ended.
+
+Four families, mixed: ``cli`` (argument lists for ``lbcore analyze`` / ``distance`` /
+``figure``), ``api`` (:func:`lbcore.analysis.analyze` on random :class:`Settings`),
+``session`` (generated session documents for :func:`app.state.load_session`) and
+``npz`` (mutations of a valid ``.npz`` for :func:`lbcore.analysis.load_npz`).
+
+Cases run in worker processes, a batch each; a worker reports each case before it
+starts, so that a crash (a signal) or a hang (no word within ``--timeout`` s) is
+blamed on the right case, and the worker is replaced. Outcomes:
+
+``ok``        a valid result (CLI: exit 0, and strict JSON where asked)
+``refused``   a one-line error (CLI: exit 2 with one line on stderr; others: ValueError)
+``traceback`` any other exception, or a multi-line refusal
+``crash``     the worker died (segfault, abort)
+``hang``      no answer within the timeout
+
+Usage::
+
+    python tools/fuzz.py --cases 1200 --seed 0 --workers 2
+
+prints a table of outcomes by family, the worst cases, and the peak resident
+memory of any worker (``ru_maxrss``); the exit status is 1 if anything crashed,
+hung, raised a traceback or went over ``--memory-mb``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import multiprocessing as mp
+import os
+import random
+import resource
+import sys
+import tempfile
+import time
+import traceback
+import zipfile
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+# --- generators ------------------------------------------------------------------------
+
+NASTY = ["0", "-0", "1", "-1", "2", "3", "12", "13", "1e308", "-1e308", "1e-308", "5e-324",
+         "nan", "inf", "-inf", "1e20", "1e-200", "2.5", "x", "", " ", "1,2", "1,2,3",
+         "1e20,0,0", "0,10,0", "=", "==", "\u00e9", "9" * 40]
+PARAMS = ["rx", "ry", "qx", "qy", "h0", "sigma_x", "sigma_y", "x0", "y0", "piston"]
+
+
+def _value(rng: random.Random) -> str:
+    if rng.random() < 0.5:
+        return rng.choice(NASTY)
+    return f"{rng.choice([1, -1]) * 10 ** rng.uniform(-8, 8):.6g}"
+
+
+def _cli_case(rng: random.Random, tmp: str) -> list[str]:
+    cmd = rng.random()
+    if cmd < 0.8:
+        args = ["analyze", "--grid", str(rng.choice([2, 3, 4, 5, 6, 8])),
+                "--k", str(rng.choice([1, 2, 3, 5, 8, 0, -1]))]
+        for _ in range(rng.randint(0, 5)):
+            opt = rng.choice(["--set", "--snr", "--seed", "--scale", "--rotate", "--translate",
+                              "--curvature", "--curvature-option", "--solver", "--json",
+                              "--out", "--boundary", "--snr-mode", "--density", "--grid"])
+            if opt == "--set":
+                args += [opt, f"{rng.choice(PARAMS + ['foo', ''])}={_value(rng)}"]
+            elif opt == "--curvature":
+                args += [opt, rng.choice(["jet", "edge", "igl", "magic"])]
+            elif opt == "--curvature-option":
+                args += [opt, f"{rng.choice(['rings', 'degree', 'width', 'radius', 'x'])}="
+                              f"{_value(rng)}"]
+            elif opt == "--solver":
+                args += [opt, rng.choice(["slice", "block", "arpack", "dense", "magic"])]
+            elif opt == "--json":
+                args.append(opt)
+            elif opt == "--out":
+                args += [opt, rng.choice([tmp, os.path.join(tmp, "o.npz"), os.path.join(tmp, "o"),
+                                          "/proc/o.npz", os.path.join(tmp, "no", "o.npz")])]
+            elif opt == "--boundary":
+                args += [opt, rng.choice(["neumann", "dirichlet", "x"])]
+            elif opt == "--snr-mode":
+                args += [opt, rng.choice(["default", "measured"])]
+            elif opt == "--grid":
+                args[2] = _value(rng) if rng.random() < 0.5 else str(rng.randint(-3, 9))
+            else:
+                args += [opt, _value(rng)]
+        return args
+    if cmd < 0.9:
+        return ["distance", rng.choice(["/nonexistent.npz", tmp, "/dev/null", "/etc/passwd"]),
+                rng.choice(["/nonexistent.npz", "/dev/null"]), "--n", _value(rng)]
+    return ["figure", rng.choice(["1", "4", "7"]), "--out", "/proc/never",
+            rng.choice(["--jobs", "--steps", "--snr", "--seed", "--grid"]), _value(rng)]
+
+
+def _number(rng: random.Random) -> object:
+    r = rng.random()
+    if r < 0.3:
+        return rng.choice([0.0, -1.0, 1e308, -1e308, 5e-324, 1e-200, 1e20, 10**30, -5, 2.5,
+                           float("nan"), float("inf")])
+    if r < 0.4:
+        return rng.choice(["x", None, True, [1.0], {}])
+    return rng.choice([1, -1]) * 10 ** rng.uniform(-6, 6)
+
+
+def _api_case(rng: random.Random) -> dict:
+    s: dict = {"grid": rng.choice([2, 3, 4, 6, 8]), "k": rng.choice([1, 3, 5, 0, 400])}
+    keys = ["snr_db", "seed", "scale", "rotate", "translate", "params", "curvature_options",
+            "curvature", "solver", "boundary"]
+    for key in rng.sample(keys, rng.randint(0, 4)):
+        if key in ("rotate", "translate"):
+            s[key] = tuple(_number(rng) for _ in range(rng.choice([3, 3, 2])))
+        elif key == "params":
+            s[key] = {rng.choice(PARAMS): _number(rng) for _ in range(rng.randint(1, 3))}
+        elif key == "curvature_options":
+            s[key] = ((rng.choice(["rings", "degree", "width", "radius"]), _number(rng)),)
+        elif key == "curvature":
+            s[key] = rng.choice(["jet", "edge", "igl"])
+        elif key == "solver":
+            s[key] = rng.choice(["dense", "slice", "block", "arpack"])
+        elif key == "boundary":
+            s[key] = rng.choice(["neumann", "dirichlet"])
+        else:
+            s[key] = _number(rng)
+    return s
+
+
+def _session_case(rng: random.Random) -> str:
+    r = rng.random()
+    if r < 0.08:
+        return "[" * rng.choice([40, 1000, 100000]) + "]" * rng.choice([0, 40])
+    if r < 0.12:
+        return rng.choice(["{nope", "", "null", "[]", '{"format": 1}', "\ufeff{}", "NaN"])
+    state: dict = {}
+    for key in rng.sample(["params", "grid", "noise", "snr_db", "seed", "rotate", "translate",
+                           "scale", "curvature", "kmax", "k", "field", "bogus"],
+                          rng.randint(0, 5)):
+        if key == "params":
+            state[key] = {rng.choice(PARAMS + ["aperture", "base_thickness"]): _number(rng)}
+        elif key in ("rotate", "translate"):
+            state[key] = [_number(rng) for _ in range(rng.choice([3, 1]))]
+        elif key == "noise":
+            state[key] = rng.choice([True, False, 1, "yes"])
+        elif key in ("curvature", "field"):
+            state[key] = rng.choice(["jet", "mean", "igl", 3, "x"])
+        else:
+            state[key] = _number(rng)
+    view: object = {"top_view": rng.choice([True, False, 2]),
+                    "camera": {"position": [_number(rng) for _ in range(rng.choice([3, 1]))],
+                               "focal_point": [0, 0, 0], "view_up": [0, 0, 1]}}
+    if rng.random() < 0.2:
+        view = rng.choice([[], "x", None])
+    doc = {"format": "lbviewer-session/1", "state": state, "view": view}
+    text = json.dumps(doc, allow_nan=True)
+    if rng.random() < 0.1:
+        text = text[: rng.randint(0, len(text))]
+    return text
+
+
+def _npz_case(rng: random.Random, good: bytes) -> bytes:
+    data = bytearray(good)
+    r = rng.random()
+    if r < 0.4:  # overwrite bytes
+        for _ in range(rng.randint(1, 8)):
+            at = rng.randrange(len(data))
+            data[at:at + 4] = bytes(rng.randrange(256) for _ in range(4))
+        return bytes(data)
+    if r < 0.5:
+        return bytes(data[: rng.randrange(len(data))])
+    # rebuild with one array changed
+    import numpy as np
+
+    with np.load(io.BytesIO(good)) as z:
+        arrays = {k: z[k] for k in z.files}
+    key = rng.choice(sorted(arrays))
+    choice = rng.randrange(8)
+    if choice == 0:
+        arrays[key] = np.array(1.0)
+    elif choice == 1:
+        arrays[key] = arrays[key][:0]
+    elif choice == 2:
+        arrays[key] = arrays[key].astype(np.float32)
+    elif choice == 3:
+        arrays[key] = arrays[key] * np.nan
+    elif choice == 4:
+        arrays.pop(key)
+    elif choice == 5:
+        arrays[key] = np.array(["x"] * 3)
+    elif choice == 6:
+        arrays["eigenvalues"] = arrays["eigenvalues"][:0]
+        arrays["eigenvectors"] = arrays["eigenvectors"][:, :0]
+    else:  # a header that declares far more than the member holds
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w") as zf:
+            from numpy.lib import format as fmt
+
+            head = io.BytesIO()
+            fmt.write_array_header_1_0(head, {"descr": "<f8", "fortran_order": False,
+                                              "shape": (10**8, 3)})
+            zf.writestr(f"{key}.npy", head.getvalue() + b"\0" * 1000)
+        return buf.getvalue()
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def make_cases(n: int, seed: int, tmp: str, good_npz: bytes) -> list[tuple[str, object]]:
+    """``n`` cases, about 40 % CLI, 25 % API, 20 % sessions, 15 % .npz."""
+    rng = random.Random(seed)
+    out: list[tuple[str, object]] = []
+    for _ in range(n):
+        r = rng.random()
+        if r < 0.4:
+            out.append(("cli", _cli_case(rng, tmp)))
+        elif r < 0.65:
+            out.append(("api", _api_case(rng)))
+        elif r < 0.85:
+            out.append(("session", _session_case(rng)))
+        else:
+            out.append(("npz", _npz_case(rng, good_npz)))
+    return out
+
+
+# --- running one case ------------------------------------------------------------------
+
+def _run_cli(argv: list[str]) -> tuple[str, str]:
+    from lbcore.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse
+            code = exc.code if isinstance(exc.code, int) else 2
+    text = err.getvalue().strip()
+    if code == 2:
+        ok = len(text.splitlines()) == 1 and "Traceback" not in text
+        return ("refused", text) if ok else ("traceback", text[-300:])
+    if code != 0:
+        return "traceback", f"exit {code}: {text[-300:]}"
+    if "--json" in argv:
+        def refuse(c: str) -> None:
+            raise ValueError(f"{c} in the JSON")
+
+        try:
+            json.loads(out.getvalue(), parse_constant=refuse)
+        except ValueError as exc:
+            return "traceback", f"bad JSON: {exc}"
+    return "ok", ""
+
+
+def _run_api(spec: dict) -> tuple[str, str]:
+    import numpy as np
+
+    from lbcore.analysis import Settings, analyze
+    from lbcore.model import PRESETS
+
+    spec = dict(spec)
+    try:
+        params = PRESETS["A"].with_values(**spec.pop("params", {}))
+        a = analyze(Settings(params=params, **spec))
+    except ValueError as exc:
+        text = str(exc)
+        return ("refused", text) if text and "\n" not in text else ("traceback", text)
+    if not np.all(np.isfinite(a.eigenbasis.values)):
+        return "traceback", "non-finite eigenvalues"
+    return "ok", ""
+
+
+def _run_session(text: str, tmp: str) -> tuple[str, str]:
+    from app.state import load_session
+
+    path = os.path.join(tmp, "session.json")
+    with open(path, "w", encoding="utf-8", errors="surrogatepass") as fh:
+        fh.write(text)
+    try:
+        load_session(path)
+    except ValueError as exc:
+        text = str(exc)
+        return ("refused", text) if "\n" not in text else ("traceback", text)
+    return "ok", ""
+
+
+def _run_npz(data: bytes, tmp: str) -> tuple[str, str]:
+    from lbcore.analysis import load_npz
+
+    path = os.path.join(tmp, "case.npz")
+    with open(path, "wb") as fh:
+        fh.write(data)
+    try:
+        a = load_npz(path)
+        a.shape_dna("gaussian")
+    except ValueError as exc:
+        text = str(exc)
+        return ("refused", text) if "\n" not in text else ("traceback", text)
+    return "ok", ""
+
+
+def _worker(conn, cases: list[tuple[int, str, object]], tmp: str) -> None:
+    import logging
+    import warnings
+
+    logging.disable(logging.WARNING)
+    warnings.simplefilter("ignore")
+    for index, family, case in cases:
+        conn.send(("start", index))
+        try:
+            if family == "cli":
+                outcome = _run_cli(case)
+            elif family == "api":
+                outcome = _run_api(case)
+            elif family == "session":
+                outcome = _run_session(case, tmp)
+            else:
+                outcome = _run_npz(case, tmp)
+        except Exception:  # noqa: BLE001 - the very thing being counted
+            outcome = ("traceback", traceback.format_exc()[-400:])
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        conn.send(("done", index, outcome, rss))
+    conn.send(("end",))
+
+
+# --- the driver ------------------------------------------------------------------------
+
+def _good_npz(tmp: str) -> bytes:
+    from lbcore.analysis import Settings, analyze
+
+    path = os.path.join(tmp, "good.npz")
+    analyze(Settings(grid=4, k=6)).to_npz(path)
+    return Path(path).read_bytes()
+
+
+def run(n: int, seed: int, workers: int, timeout: float) -> dict:
+    """Run ``n`` cases; returns the counts, the notable cases and the peak memory."""
+    tmp = tempfile.mkdtemp(prefix="lbcore-fuzz-")
+    cases = make_cases(n, seed, tmp, _good_npz(tmp))
+    todo = list(enumerate(cases))
+    results: dict[int, tuple[str, str, float]] = {}
+    ctx = mp.get_context("spawn")
+    peak = 0.0
+    t0 = time.perf_counter()
+    pending = [(i, fam, case) for i, (fam, case) in todo]
+    while pending:
+        batches = [pending[w::workers] for w in range(workers)]
+        pending = []
+        procs = []
+        for batch in batches:
+            if not batch:
+                continue
+            here, there = ctx.Pipe()
+            p = ctx.Process(target=_worker, args=(there, batch, tmp), daemon=True)
+            p.start()
+            there.close()
+            procs.append([p, here, batch, None, time.perf_counter()])
+        while procs:
+            for entry in list(procs):
+                p, conn, batch, current, since = entry
+                if conn.poll(0.05):
+                    try:
+                        msg = conn.recv()
+                    except EOFError:
+                        msg = ("dead",)
+                    if msg[0] == "start":
+                        entry[3], entry[4] = msg[1], time.perf_counter()
+                    elif msg[0] == "done":
+                        results[msg[1]] = (cases[msg[1]][0], *msg[2])
+                        peak = max(peak, msg[3])
+                        entry[3] = None
+                    elif msg[0] == "end":
+                        p.join()
+                        procs.remove(entry)
+                        continue
+                    if msg[0] != "dead":
+                        continue
+                dead = not p.is_alive() and not conn.poll(0)
+                hung = current is not None and time.perf_counter() - since > timeout
+                if dead or hung:
+                    if hung:
+                        p.kill()
+                    p.join()
+                    if current is not None:
+                        kind = "hang" if hung else f"crash (exit {p.exitcode})"
+                        results[current] = (cases[current][0], kind.split()[0], kind)
+                    done = set(results)
+                    pending += [c for c in batch if c[0] not in done]
+                    procs.remove(entry)
+        rss_children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        peak = max(peak, rss_children)
+    counts: dict[str, Counter] = {}
+    for family, outcome, _detail in results.values():
+        counts.setdefault(family, Counter())[outcome] += 1
+    bad = {i: r for i, r in results.items() if r[1] not in ("ok", "refused")}
+    return {"cases": len(results), "seconds": time.perf_counter() - t0, "counts": counts,
+            "bad": bad, "peak_mb": peak, "examples": cases}
+
+
+def main() -> int:
+    """Run the fuzzer; exit 1 on any crash, hang, traceback or memory over the limit."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=1200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--timeout", type=float, default=120.0, help="seconds a case may take")
+    ap.add_argument("--memory-mb", type=float, default=1024.0)
+    args = ap.parse_args()
+    report = run(args.cases, args.seed, args.workers, args.timeout)
+    outcomes = ["ok", "refused", "traceback", "crash", "hang"]
+    print(f"{report['cases']} cases in {report['seconds']:.0f} s (seed {args.seed})")
+    print(f"{'family':<8} " + " ".join(f"{o:>9}" for o in outcomes))
+    total = Counter()
+    for family in ("cli", "api", "session", "npz"):
+        c = report["counts"].get(family, Counter())
+        total += c
+        print(f"{family:<8} " + " ".join(f"{c[o]:>9}" for o in outcomes))
+    print(f"{'all':<8} " + " ".join(f"{total[o]:>9}" for o in outcomes))
+    print(f"peak resident memory of a worker: {report['peak_mb']:.0f} MB")
+    for i, (family, outcome, detail) in sorted(report["bad"].items())[:20]:
+        case = report["examples"][i][1]
+        shown = case if not isinstance(case, (bytes, str)) else f"{len(case)} bytes"
+        print(f"  #{i} {family} {outcome}: {shown!r:.200}\n    {detail[-300:]!r}")
+    failed = bool(report["bad"]) or report["peak_mb"] > args.memory_mb
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
