@@ -63,7 +63,7 @@ def test_paper_density_and_distance_between_moved_copies(tmp_path):
         (["analyze", "--set", "qx=abc"], "'abc' is not a number"),
         (["analyze", "--set", "qx=3"], "square root negative"),
         (["analyze", "--density", "1000"], "density must be one of 5025, 20081, 45225"),
-        (["analyze", "--grid", "8", "--k", "197"], "k must be an integer from 1 to 196"),
+        (["analyze", "--grid", "8", "--k", "197"], "k = 197 is outside the allowed range 1–196"),
         (["analyze", "--k", "x"], "invalid int value"),
         (["analyze", "--out", "/nonexistent/dir/a.npz"], "is not a directory"),
         (["distance", "/nonexistent.npz", "/nonexistent.npz"], "no such file"),

@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -94,7 +95,7 @@ def test_api_refuses_before_computing():
                            ({"rotate": (0, 0)}, "must be three numbers"),
                            ({"curvature_options": (("rings", 80),)}, "rings = 80"),
                            ({"solver": "dense", "grid": 80}, "dense eigensolver")):
-        with pytest.raises(ValueError, match=words):
+        with pytest.raises(ValueError, match=re.escape(words)):
             analyze(Settings(grid=4, k=3).with_changes(**changes))
 
 
@@ -338,7 +339,7 @@ def test_libigl_never_sees_degenerate_or_non_finite_meshes():
     flat[:, 2] = 1e20  # every triangle collapses at this precision after the rotation
     flat[:, 0] = 0.0
     for v, words in ((flat, "degenerate"), (s.vertices * np.nan, "finite"),
-                     (s.vertices * 1e200, "below 1e+100")):
+                     (s.vertices * 1e200, r"below 1e\+100")):
         with pytest.raises(ValueError, match=words):
             igl_curvature(v, s.faces)
         with pytest.raises(ValueError, match=words):
@@ -364,7 +365,7 @@ def test_mkl_bindings_check_shapes_and_indices():
         mkl.sub_a_h(np.asfortranarray(np.ones((5, 3))), a, np.ones((3, 3)))
     indptr = np.array([0, 1, 2])
     for indices, words in (([0, 7], "upper triangle"), ([0, -1], "upper triangle"),
-                           ([1, 1], "upper triangle")):
+                           ([1, 1], "diagonal")):
         with pytest.raises(ValueError, match=words):
             SymmetricFactor.from_upper(indptr, np.array(indices), np.ones(2))
     with pytest.raises(ValueError, match="rise from 0"):
@@ -396,7 +397,7 @@ def test_jet_curvature_refuses_out_of_range_options():
     s = model_surface(PRESETS["A"], 6)
     for kw, words in (({"rings": 1e308}, "rings = 1e+308"), ({"rings": 2.5}, "rings = 2.5"),
                       ({"width": 0.0}, "width = 0"), ({"degree": 7}, "degree = 7")):
-        with pytest.raises(ValueError, match=words):
+        with pytest.raises(ValueError, match=re.escape(words)):
             jet_curvature(s.vertices, s.faces, **kw)
 
 
