@@ -121,6 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             window.load_session(args.session)
         except ValueError as exc:
             print(f"lbviewer: error: {exc}", file=sys.stderr)
+            window.close()  # stops the engine process it started
             return 2
     window.show()
     status = {"code": 0}
