@@ -65,6 +65,10 @@ def _initial_state(args: argparse.Namespace):
     return st
 
 
+def _exit_quietly(signum: int, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
 def _close_on_signals(window) -> None:
     """SIGTERM and SIGINT close the window as its close button does (the engine too).
 
@@ -87,6 +91,9 @@ def _close_on_signals(window) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the viewer; returns the exit status."""
+    # Until the window can close itself (below), a signal ends the start-up quietly.
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, _exit_quietly)
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:

@@ -91,9 +91,11 @@ def test_lbviewer_refuses_bad_values_in_one_line(tmp_path):
 
 
 def _engines(proc: psutil.Process) -> list[psutil.Process]:
+    """The engine processes (spawned by multiprocessing; not its resource tracker)."""
     try:
-        return [c for c in proc.children(recursive=True) if c.is_running()]
-    except psutil.NoSuchProcess:
+        return [c for c in proc.children(recursive=True)
+                if c.is_running() and "spawn_main" in " ".join(c.cmdline())]
+    except psutil.Error:
         return []
 
 
@@ -125,6 +127,7 @@ def test_signals_close_the_viewer_and_its_engine(how):
     finally:
         if p.poll() is None:
             p.kill()
+            p.communicate()
     assert p.returncode == 0, err
     assert "Traceback" not in err and "Error" not in err, err
     assert _wait_for(lambda: not any(e.is_running() and e.status() != psutil.STATUS_ZOMBIE
@@ -162,4 +165,6 @@ def test_engine_ends_with_its_parent_without_a_traceback():
         if parent.poll() is None:
             parent.kill()
     err = parent.stderr.read()
+    parent.stdout.close()
+    parent.stderr.close()
     assert "Traceback" not in err and "BrokenPipe" not in err, err
