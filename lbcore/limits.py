@@ -68,7 +68,8 @@ def _fmt(value: object) -> str:
             return str(v)
         digits = str(abs(v))  # as %g writes it, without a float (it may not fit one)
         tail = digits[1:6].rstrip("0")
-        return f"{'-' if v < 0 else ''}{digits[0]}{'.' + tail if tail else ''}e+{len(digits) - 1:02d}"
+        sign = "-" if v < 0 else ""
+        return f"{sign}{digits[0]}{'.' + tail if tail else ''}e+{len(digits) - 1:02d}"
     if isinstance(value, numbers.Real):
         return f"{float(value):.6g}"
     return repr(value)

@@ -54,8 +54,11 @@ PARAMS = ["rx", "ry", "qx", "qy", "h0", "sigma_x", "sigma_y", "x0", "y0", "pisto
 
 
 def _value(rng: random.Random) -> str:
-    if rng.random() < 0.5:
+    r = rng.random()
+    if r < 0.35:
         return rng.choice(NASTY)
+    if r < 0.7:  # plausible: most settings accept some of these
+        return rng.choice([f"{rng.uniform(-1, 10):.3g}", str(rng.randint(1, 6))])
     return f"{rng.choice([1, -1]) * 10 ** rng.uniform(-8, 8):.6g}"
 
 
@@ -99,6 +102,9 @@ def _cli_case(rng: random.Random, tmp: str) -> list[str]:
 
 
 def _number(rng: random.Random) -> object:
+    r = rng.random()
+    if r < 0.3:
+        return rng.choice([rng.uniform(0.5, 8.0), rng.randint(1, 6)])
     r = rng.random()
     if r < 0.3:
         return rng.choice([0.0, -1.0, 1e308, -1e308, 5e-324, 1e-200, 1e20, 10**30, -5, 2.5,

@@ -14,7 +14,7 @@ import ctypes
 import numpy as np
 import scipy.sparse as sp
 
-from .mkl import library
+from .mkl import _library
 
 __all__ = ["CholeskyFactor", "SymmetricFactor", "upper_csr"]
 
@@ -156,7 +156,7 @@ class SymmetricFactor:
 
     def _setup(self, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray,
                ordering: np.ndarray | None, phase: int = 12) -> None:
-        self._lib = library()
+        self._lib = _library()
         self.n = int(len(indptr) - 1)
         # Checked as given (before the 32-bit copies PARDISO reads could wrap a value).
         wide = [np.asarray(a) for a in (indptr, indices)]

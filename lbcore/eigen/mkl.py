@@ -28,7 +28,7 @@ from ctypes.util import find_library
 
 import numpy as np
 
-__all__ = ["MKLUnavailable", "available", "library", "at_b", "sub_a_h",
+__all__ = ["MKLUnavailable", "available", "at_b", "sub_a_h",
            "a_s"]
 
 log = logging.getLogger(__name__)
@@ -56,7 +56,7 @@ def _candidates() -> list[str]:
     return names
 
 
-def library() -> ctypes.CDLL:
+def _library() -> ctypes.CDLL:
     """The loaded ``libmkl_rt`` (sequential threading), loaded once.
 
     Raises
@@ -98,7 +98,7 @@ def library() -> ctypes.CDLL:
 def available() -> bool:
     """Whether MKL can be loaded here."""
     try:
-        library()
+        _library()
     except MKLUnavailable:
         return False
     return True
@@ -123,7 +123,7 @@ def _shapes_agree(what: str, *pairs: tuple[int, int]) -> None:
 
 def _gemm(trans_a: bool, a: np.ndarray, b: np.ndarray, out: np.ndarray, alpha: float,
           beta: float) -> None:
-    lib = library()
+    lib = _library()
     m = a.shape[1] if trans_a else a.shape[0]
     inner = a.shape[0] if trans_a else a.shape[1]
     lib.cblas_dgemm(_COL_MAJOR, _TRANS if trans_a else _NO_TRANS, _NO_TRANS, m, b.shape[1],
