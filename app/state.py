@@ -12,7 +12,7 @@ from pathlib import Path
 
 from lbcore import PARAM_NAMES, PRESETS, CorneaParams, Settings
 from lbcore.curvature import ESTIMATORS
-from lbcore.limits import SETTING_LIMITS, Limit, check_settings
+from lbcore.limits import SETTING_LIMITS, Limit, check_settings, lattice_vertex_count
 
 __all__ = ["ViewerState", "VIEWER_PRESETS", "FIELD_NAMES", "SESSION_FORMAT", "save_session",
            "load_session"]
@@ -151,7 +151,10 @@ class ViewerState:
             raise ValueError(f"unknown field {self.field!r}")
         _NUMBERS["kmax"].check(self.kmax)
         Limit("k", 1, self.kmax, "whole eigenvectors, at most kmax", integer=True).check(self.k)
-        check_settings(self.settings())
+        # The engine computes at most vertices − 1 modes of kmax (a coarse custom grid).
+        settings = self.settings()
+        n = lattice_vertex_count(self.grid)
+        check_settings(replace(settings, k=min(settings.k, n - 1)))
 
 
 #: The viewer's numeric settings and their ranges (grid and kmax: what its controls offer).
