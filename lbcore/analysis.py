@@ -35,6 +35,7 @@ __all__ = [
     "Analysis",
     "FIELDS",
     "build_surface",
+    "checked_settings",
     "analyze",
     "field_shape_dna",
     "field_values",
@@ -106,6 +107,21 @@ class Settings:
         return replace(self, **changes)
 
 
+def checked_settings(settings: Settings) -> Settings:
+    """``settings`` with every value checked (:func:`lbcore.limits.check_settings`).
+
+    Values come back in their own types (a seed of ``4.0`` becomes ``4``).
+
+    Raises
+    ------
+    ValueError
+        For a setting outside its allowed range, in the words of :mod:`lbcore.limits`.
+    """
+    if not isinstance(settings.params, CorneaParams):
+        raise ValueError(f"params must be CorneaParams, got {type(settings.params).__name__}")
+    return replace(settings, **check_settings(settings))
+
+
 def build_surface(settings: Settings) -> Surface:
     """The model surface with noise, then the rigid motion, then the scaling.
 
@@ -117,7 +133,7 @@ def build_surface(settings: Settings) -> Surface:
     ValueError
         For a setting outside its allowed range.
     """
-    check_settings(settings)
+    settings = checked_settings(settings)
     surf = model_surface(settings.params, settings.grid, settings.snr_db, settings.seed,
                          settings.snr_mode)
     if any(settings.rotate) or any(settings.translate):
@@ -291,6 +307,7 @@ def analyze(settings: Settings | None = None, **changes: object) -> Analysis:
     s = settings or Settings()
     if changes:
         s = replace(s, **changes)
+    s = checked_settings(s)
     t0 = time.perf_counter()
     surf = build_surface(s)
     if not isinstance(s.k, (int, np.integer)) or not 1 <= s.k < surf.n_vertices:

@@ -343,13 +343,19 @@ def max_rings(n_vertices: int) -> int:
     return r
 
 
-def check_settings(settings: object) -> None:
+def check_settings(settings: object) -> dict[str, object]:
     """Check an analysis's settings (duck-typed :class:`lbcore.analysis.Settings`).
 
     The model parameters were checked when they were made; here: grid, SNR, seed,
     rotation, translation (relative to the surface's size), scale, k (against the
     mesh the grid gives and the memory budget), curvature options, and the dense
     solver's size.
+
+    Returns
+    -------
+    dict
+        The checked values in their own types (``seed=4.0`` becomes ``4``), to put
+        in place of the given ones (``dataclasses.replace(settings, **checked)``).
 
     Raises
     ------
@@ -358,28 +364,35 @@ def check_settings(settings: object) -> None:
     s = settings
     grid = int(SETTING_LIMITS["grid"].check(s.grid))
     n = lattice_vertex_count(grid)
-    if s.snr_db is not None:
-        SETTING_LIMITS["snr"].check(s.snr_db)
-    SETTING_LIMITS["seed"].check(s.seed)
+    out: dict[str, object] = {"grid": grid}
+    out["snr_db"] = None if s.snr_db is None else float(SETTING_LIMITS["snr"].check(s.snr_db))
+    out["seed"] = int(SETTING_LIMITS["seed"].check(s.seed))
     scale = float(SETTING_LIMITS["scale"].check(s.scale))
+    out["scale"] = scale
     size = float(s.params.aperture) * scale
-    for name, values, lo, hi in (("rotate", s.rotate, None, None),
-                                 ("translate", s.translate, -1000.0 * size, 1000.0 * size)):
-        _check_triple(SETTING_LIMITS[name], values, lo, hi)
-    check_k(s.k, n)
-    check_curvature_options(s.curvature, dict(s.curvature_options), n)
+    out["rotate"] = _check_triple(SETTING_LIMITS["rotate"], s.rotate, None, None)
+    out["translate"] = _check_triple(SETTING_LIMITS["translate"], s.translate,
+                                     -1000.0 * size, 1000.0 * size)
+    out["k"] = check_k(s.k, n)
+    options = s.curvature_options
+    if not isinstance(options, (tuple, list)) or not all(
+            isinstance(o, (tuple, list)) and len(o) == 2 and isinstance(o[0], str)
+            for o in options):
+        raise LimitError(f"curvature_options = {options!r:.60} must be (name, value) pairs")
+    out["curvature_options"] = tuple(check_curvature_options(s.curvature, dict(options),
+                                                             n).items())
     if s.solver == "dense":
         check_dense(n)
+    return out
 
 
 def _check_triple(limit: Limit, values: Iterable[object], lo: float | None,
-                  hi: float | None) -> None:
+                  hi: float | None) -> tuple[float, float, float]:
     items = list(values) if isinstance(values, (list, tuple, np.ndarray)) else None
     if items is None or len(items) != 3:
-        raise LimitError(f"{limit.name} = {values!r} must be three numbers, "
+        raise LimitError(f"{limit.name} = {values!r:.60} must be three numbers, "
                          f"each {limit.range_text(lo, hi)}")
-    for v in items:
-        limit.check(v, lo, hi)
+    return tuple(float(limit.check(v, lo, hi)) for v in items)  # type: ignore[return-value]
 
 
 # --- arrays at the boundary of native code ---------------------------------------------

@@ -69,7 +69,7 @@ def read_headers(path: str | os.PathLike, budget: int = NPZ_BUDGET) -> list[Memb
         raise _bad(path, "no such file") from None
     except IsADirectoryError:
         raise _bad(path, "it is a directory") from None
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError):
+    except Exception:  # noqa: BLE001 - BadZipFile, NotImplementedError (a version byte)...
         raise _bad(path, "not an .npz file written by lbcore") from None
     headers = []
     total = 0

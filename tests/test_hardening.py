@@ -473,3 +473,18 @@ def test_figure_command_limits():
                         (["--steps", "100000"], "steps = 100000"), (["--snr", "-5"], "snr = -5")):
         one_line_refusal(run("figure", "4", "--out", "/tmp/never", *args), words)
     assert not os.path.exists("/tmp/never")
+
+
+def test_fuzz_findings_stay_fixed(tmp_path, good_npz):
+    """Cases the fuzzer found: a zip version byte zipfile cannot read; a seed of 0.0."""
+    data = bytearray(good_npz.read_bytes())
+    end = data.rfind(b"PK\x01\x02")  # the last central directory entry
+    data[end + 6] = 204  # "version needed to extract" 20.4
+    bad = tmp_path / "version.npz"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="not an .npz file written by lbcore"):
+        load_npz(bad)
+    a = analyze(Settings(grid=3, k=5, seed=0.0, snr_db=4.1, curvature="edge"))
+    assert a.settings.seed == 0 and isinstance(a.settings.seed, int)
+    with pytest.raises(ValueError, match=re.escape("seed = 0.5 is outside")):
+        analyze(Settings(grid=3, k=5, seed=0.5))
