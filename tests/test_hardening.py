@@ -488,3 +488,23 @@ def test_fuzz_findings_stay_fixed(tmp_path, good_npz):
     assert a.settings.seed == 0 and isinstance(a.settings.seed, int)
     with pytest.raises(ValueError, match=re.escape("seed = 0.5 is outside")):
         analyze(Settings(grid=3, k=5, seed=0.5))
+
+
+def test_read_only_folder_is_one_line_before_any_work(tmp_path, monkeypatch, capsys):
+    """Root ignores permissions, so the file system's refusal is simulated (EROFS)."""
+    import errno
+    import tempfile
+
+    from lbcore.cli import main
+
+    def refuse(*args, **kwargs):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    assert main(["analyze", "--grid", "4", "--k", "3", "--out", str(tmp_path / "a.npz")]) == 2
+    assert main(["figure", "1", "--grid", "4", "--out", str(tmp_path / "figs")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"lbcore analyze: error: cannot write {tmp_path}/a.npz: {tmp_path} is not "
+                   "writable (Read-only file system)",
+                   f"lbcore figure: error: cannot write {tmp_path}/figs: {tmp_path}/figs is "
+                   "not writable (Read-only file system)"]
