@@ -247,7 +247,8 @@ NEIGHBOURHOOD_BUDGET = 2**26
 #: The dense eigensolver's largest problem (a dense (n, n) pencil: 128 MB at 4,000).
 DENSE_MAX_VERTICES = 4000
 
-#: Estimator -> option -> limit. Estimators not listed take numbers, checked finite.
+#: Estimator -> option -> limit. Options of estimators not listed pass as they are
+#: (numbers checked finite); a new estimator adds its table here.
 CURVATURE_OPTIONS: dict[str, dict[str, Limit]] = {
     "jet": {
         "rings": Limit("rings", 1, 12, "whole rings", integer=True),
@@ -315,8 +316,9 @@ def check_curvature_options(method: str, options: Mapping[str, object],
     table = CURVATURE_OPTIONS.get(method)
     out: dict[str, float | int] = {}
     for name, value in options.items():
-        if table is None:
-            out[name] = Limit(name, -1e300, 1e300).check(value)
+        if table is None:  # an estimator without a table here: numbers must be finite
+            is_number = isinstance(value, numbers.Real) and not isinstance(value, bool)
+            out[name] = Limit(name, -1e300, 1e300).check(value) if is_number else value
             continue
         if name not in table:
             allowed = ", ".join(table) or "none"
