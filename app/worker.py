@@ -15,8 +15,11 @@ is not the latest.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing as mp
+import signal
+import threading
 from collections.abc import Iterator
 
 from PySide6.QtCore import QObject, Signal
@@ -29,6 +32,24 @@ from .transfer import receive_items
 __all__ = ["Runner"]
 
 log = logging.getLogger(__name__)
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while a child process is started, so that the child inherits it.
+
+    A Ctrl+C in the terminal reaches the whole process group; the window closes on
+    it and stops the engine itself. Python leaves an inherited ``SIG_IGN`` in place,
+    so the engine never sees a ``KeyboardInterrupt``, not even during its imports.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _listen(conn) -> Iterator[tuple[str, int, object]]:
@@ -70,7 +91,8 @@ class Runner(QObject):
         here, there = ctx.Pipe()
         self._process = ctx.Process(target=serve, args=(there,), daemon=True,
                                     name="lbviewer-engine")
-        self._process.start()
+        with _sigint_ignored():  # inherited: a Ctrl+C during its imports is the window's
+            self._process.start()
         there.close()
         self._conn = here
         listener = thread_worker(_listen, start_thread=False)(here)
