@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -92,8 +93,35 @@ def _initial_state(args: argparse.Namespace):
     return st
 
 
+def _exit_quietly(signum: int, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
+def _close_on_signals(window) -> None:
+    """SIGTERM and SIGINT close the window as its close button does (the engine too).
+
+    Python runs signal handlers only between bytecodes, which Qt's event loop
+    never executes by itself: a timer gives the interpreter a turn five times a
+    second.
+    """
+    from PySide6.QtCore import QTimer
+
+    def close(signum: int, frame) -> None:
+        log.info("signal %d: closing", signum)
+        window.close()
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, close)
+    tick = QTimer(window)
+    tick.timeout.connect(lambda: None)
+    tick.start(200)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the viewer; returns the exit status."""
+    # Until the window can close itself (below), a signal ends the start-up quietly.
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, _exit_quietly)
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -120,17 +148,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
+    from .control_ranges import check_fits
+    from .controls import ControlPanel
     from .window import MainWindow
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("lbviewer")
+    try:
+        check_fits(state, ControlPanel())  # a value no control can show: refused, not clamped
+    except ValueError as exc:
+        print(f"lbviewer: error: {exc}", file=sys.stderr)
+        return 2
     window = MainWindow(state)
     window.show_preset_name(args.preset)
+    _close_on_signals(window)
     if args.session:
         try:
             window.load_session(args.session)
         except ValueError as exc:
             print(f"lbviewer: error: {exc}", file=sys.stderr)
+            window.close()  # stops the engine process it started
             return 2
     window.show()
     status = {"code": 0}

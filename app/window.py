@@ -41,6 +41,7 @@ from lbcore.fields import FIELD_INFO, field_values
 from lbcore.mesh import lattice_subset
 from lbcore.spectral import Truncation, dna_distance, shape_dna
 
+from .control_ranges import check_fits
 from .controls import ControlPanel
 from .spectrum import SpectrumPanel
 from .state import FIELD_NAMES, VIEWER_PRESETS, ViewerState, load_session, save_session
@@ -686,7 +687,8 @@ class MainWindow(QMainWindow):
 
     def load_session(self, path: str | Path) -> None:
         """Read a session; a bad file raises ``ValueError`` and changes nothing."""
-        state, view = load_session(path)
+        state, view = load_session(path)  # checked whole, view included
+        check_fits(state, self.controls)  # a value no control can show: refused, not clamped
         self.base = state
         self.controls.set_state(state)
         self._set_preset_box(state, view.get("preset"))

@@ -27,12 +27,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_write
 from .curvature import DEFAULT_METHOD, CurvatureEstimate, estimate_curvature, relative_rms
 from .eigen import DEFAULT_SOLVER, Cancelled, Eigenbasis, solve_eigenbasis
 from .fields import FIELDS, PAPER_FIELDS, field_values
 from .io import read_surface
-from .io.writers import atomic_path, check_out_path, write_mesh
+from .io.writers import check_out_path, write_mesh
+from .limits import check_k, check_settings, lattice_vertex_count
 from .model import PRESETS, CorneaParams
+from .npzfile import read_arrays, read_headers
 from .operators import Operators, assemble
 from .reconstruction import Reconstruction, prepare
 from .spectral import (
@@ -56,6 +59,7 @@ __all__ = [
     "Stage",
     "stages",
     "build_surface",
+    "checked_settings",
     "analyze",
     "field_shape_dna",
     "field_values",
@@ -161,11 +165,34 @@ class Settings:
         return replace(self, **changes)
 
 
+def checked_settings(settings: Settings) -> Settings:
+    """``settings`` with every value checked (:func:`lbcore.limits.check_settings`).
+
+    Values come back in their own types (a seed of ``4.0`` becomes ``4``).
+
+    Raises
+    ------
+    ValueError
+        For a setting outside its allowed range, in the words of :mod:`lbcore.limits`.
+    """
+    if not isinstance(settings.params, CorneaParams):
+        raise ValueError(f"params must be CorneaParams, got {type(settings.params).__name__}")
+    return replace(settings, **check_settings(settings))
+
+
 def build_surface(settings: Settings) -> Surface:
     """The surface (the model, or the file of ``settings.input``) with its noise and motion.
 
-    Noise first (on the elevation), then the rigid motion, then the scaling.
+    Noise first (on the elevation), then the rigid motion, then the scaling. The whole
+    of ``settings`` is checked first (:func:`lbcore.limits.check_settings`), so a value
+    out of range is refused before anything is computed.
+
+    Raises
+    ------
+    ValueError
+        For a setting outside its allowed range, or a file that cannot be read.
     """
+    settings = checked_settings(settings)
     if settings.input is None:
         surf = model_surface(settings.params, settings.grid, settings.snr_db, settings.seed,
                              settings.snr_mode)
@@ -362,9 +389,17 @@ class Analysis:
         return write_mesh(p, self.surface.vertices, self.surface.faces, self.point_data(k))
 
     def to_npz(self, path: str | Path) -> None:
-        """Write the arrays of the CLI's ``--out`` contract to an ``.npz`` file (atomically).
+        """Write the arrays of the CLI's ``--out`` contract to an ``.npz`` file.
 
-        A surface read from a file adds ``meta_json``, its metadata as a JSON string.
+        Written whole or not at all (:func:`lbcore.atomic.atomic_write`); ``path``
+        must end in ``.npz`` (nothing is appended to it). A surface read from a file
+        adds ``meta_json``, its metadata as JSON text (UTF-8 bytes).
+
+        Raises
+        ------
+        lbcore.atomic.OutputError
+            (a ``ValueError``) for a directory, another extension, or a failure to
+            write, naming the file and the reason.
         """
         arrays = {
             "vertices": self.surface.vertices,
@@ -378,12 +413,9 @@ class Analysis:
         for key, values in self.surface.fields.items():
             arrays[key] = values
         if self.surface.meta:
-            arrays["meta_json"] = np.array(json.dumps(self.surface.meta))
-        target = Path(path)
-        if target.suffix.lower() != ".npz":
-            target = target.with_name(target.name + ".npz")  # as numpy.savez names it
-        with atomic_path(target) as tmp, tmp.open("wb") as fh:
-            np.savez(fh, **arrays)
+            text = json.dumps(self.surface.meta, allow_nan=False).encode()
+            arrays["meta_json"] = np.frombuffer(text, dtype=np.uint8)
+        atomic_write(path, lambda fh: np.savez(fh, **arrays), (".npz",))
 
 
 #: The stages of an analysis in the order :func:`stages` runs them.
@@ -475,14 +507,11 @@ def stages(settings: Settings, *, progressive: bool = False,
         if stop is not None and stop():
             raise Cancelled("the analysis was stopped")
 
+    if clamp_k and s.input is None and isinstance(s.k, (int, np.integer)):
+        s = s.with_changes(k=max(1, min(int(s.k), lattice_vertex_count(s.grid) - 1)))
     yield Stage("step", "building the surface")
     surf = build_surface(s)
-    k = min(s.k, surf.n_vertices - 1) if clamp_k else s.k
-    if not isinstance(k, (int, np.integer)) or not 1 <= k < surf.n_vertices:
-        raise ValueError(
-            f"k must be an integer from 1 to {surf.n_vertices - 1} "
-            f"(fewer than the {surf.n_vertices} vertices), got {s.k!r}"
-        )
+    k = min(s.k, surf.n_vertices - 1) if clamp_k else check_k(s.k, surf.n_vertices)
     lap("mesh")
     yield Stage("surface", surf)
     check()
@@ -588,6 +617,7 @@ def analyze(settings: Settings | None = None, **changes: object) -> Analysis:
     s = settings or Settings()
     if changes:
         s = replace(s, **changes)
+    s = checked_settings(s)
     results: dict[str, object] = {}
     for stage in stages(s):
         results[stage.kind] = stage.value
@@ -599,35 +629,63 @@ def analyze(settings: Settings | None = None, **changes: object) -> Analysis:
 def load_npz(path: str | Path) -> Analysis:
     """Read an ``.npz`` written by :meth:`Analysis.to_npz` back into an ``Analysis``.
 
+    Every array's header is checked against the file before anything is read
+    (:func:`lbcore.npzfile.read_headers`: no pickles, no 0-d arrays, no declared
+    size the file cannot hold, at most 1 GiB); then the arrays of the contract
+    are checked against each other: shapes, finite values, face indices in range,
+    positive masses, at least one eigenpair.
+
     Raises
     ------
     ValueError
-        If the file is unreadable or lacks the arrays of the contract.
+        One line naming the file and the problem.
     """
     required = ("vertices", "faces", "mass", "eigenvalues", "eigenvectors",
                 "gaussian_curvature", "mean_curvature")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in data.files}
-    except FileNotFoundError:
-        raise ValueError(f"cannot read {path}: no such file") from None
-    except Exception:  # noqa: BLE001 - any other failure to read is the same user error
-        raise ValueError(f"cannot read {path}: not an .npz file written by lbcore") from None
-    missing = [key for key in required if key not in arrays]
+    headers = {h.name: h for h in read_headers(path)}
+    missing = [key for key in required if key not in headers]
     if missing:
         raise ValueError(f"{path} is not an lbcore .npz: missing {', '.join(missing)}")
-    n = arrays["vertices"].shape[0]
+    shapes = {key: h.shape for key, h in headers.items()}
+    n = shapes["vertices"][0]
+    k = shapes["eigenvalues"][0]
+    expected = {"vertices": (n, 3), "eigenvalues": (k,), "eigenvectors": (n, k)}
+    for key, h in headers.items():
+        if key == "meta_json":
+            ok = len(h.shape) == 1 and h.dtype == np.uint8 and h.shape[0] <= 1 << 20
+            if not ok:
+                raise ValueError(f"{path}: meta_json must be at most 1 MiB of UTF-8 bytes")
+            continue
+        if key == "faces":
+            ok = len(h.shape) == 2 and h.shape[1] == 3 and h.shape[0] >= 1 \
+                and h.dtype.kind in "iu"
+        else:
+            ok = h.shape == expected.get(key, (n,)) and h.dtype.kind == "f"
+        if not ok:
+            want = "(m, 3) integers" if key == "faces" else f"{expected.get(key, (n,))} floats"
+            raise ValueError(f"{path}: {key} has shape {h.shape} of {h.dtype}; "
+                             f"expected {want}")
+    if n < 3 or k < 1:
+        raise ValueError(f"{path}: needs at least 3 vertices and 1 eigenpair, "
+                         f"has {n} and {k}")
+    arrays = read_arrays(path)
+    for key, values in arrays.items():
+        if key not in ("faces", "meta_json") and not np.all(np.isfinite(values)):
+            raise ValueError(f"{path}: {key} holds values that are not finite")
+    faces = arrays["faces"]
+    if faces.min() < 0 or faces.max() >= n:
+        raise ValueError(f"{path}: faces index vertices outside 0 to {n - 1}")
+    if not np.all(arrays["mass"] > 0):
+        raise ValueError(f"{path}: mass must be positive at every vertex")
     vecs = arrays["eigenvectors"]
-    if vecs.ndim != 2 or vecs.shape[0] != n or arrays["eigenvalues"].shape != (vecs.shape[1],):
-        raise ValueError(f"{path}: eigenvectors and eigenvalues do not match the mesh")
     meta = None
     if "meta_json" in arrays:
         try:
-            meta = json.loads(str(arrays.pop("meta_json")))
-        except ValueError:
+            meta = json.loads(arrays.pop("meta_json").tobytes().decode("utf-8"))
+        except (ValueError, UnicodeDecodeError):
             raise ValueError(f"{path}: its meta_json is not JSON") from None
-    extra = {k: v for k, v in arrays.items() if k not in required}
-    surf = Surface(arrays["vertices"], arrays["faces"], extra, meta=meta)
+    extra = {k_: v for k_, v in arrays.items() if k_ not in required}
+    surf = Surface(arrays["vertices"], faces.astype(np.int64), extra, meta=meta)
     k_, h_ = arrays["gaussian_curvature"], arrays["mean_curvature"]
     disc = np.sqrt(np.maximum(h_**2 - k_, 0))
     curv = CurvatureEstimate(k_, h_, h_ + disc, h_ - disc, "loaded")

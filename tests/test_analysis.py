@@ -60,7 +60,7 @@ def test_projections_come_with_each_basis_when_asked():
 
 
 def test_k_is_checked_or_clamped_to_the_mesh():
-    with pytest.raises(ValueError, match="fewer than the 197 vertices"):
+    with pytest.raises(ValueError, match="k = 400 is outside the allowed range 1–196"):
         list(stages(TINY.with_changes(k=400)))
     last = [s for s in stages(TINY.with_changes(k=400), clamp_k=True) if s.kind == "eigenbasis"]
     assert last[0].value.k == 196

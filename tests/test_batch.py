@@ -104,7 +104,7 @@ def test_mds_recovers_planar_points_and_neighbours_are_nearest():
 def test_a_failing_surface_is_a_row_not_a_crash():
     bad = Task(0, "sweep[0]", Settings(grid=6, k=500))
     out = run_task(bad)
-    assert not out.ok and out.row["status"] == "error" and "k must be" in out.row["error"]
+    assert not out.ok and out.row["status"] == "error" and "k = 500 is outside" in out.row["error"]
     good = run_task(Task(1, "sweep[1]", Settings(grid=8, k=10, snr_db=80.0)))
     assert good.ok and good.row["n_vertices"] == 197
     assert good.arrays["dna_gaussian"].shape == (good.row["dna_length"],)

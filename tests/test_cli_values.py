@@ -53,7 +53,7 @@ def test_analyze_with_negative_motion_moves_the_surface(tmp_path):
 def test_negative_values_that_are_wrong_get_one_line(capsys):
     cases = [
         (["analyze", "--grid", "8", "--rotate", "-10,30"], "three comma-separated numbers"),
-        (["analyze", "--grid", "8", "--scale", "-2"], "scale factor must be"),
+        (["analyze", "--grid", "8", "--scale", "-2"], "scale = -2 is outside the allowed range"),
         (["reconstruct", "--grid", "8", "--k", "-5,10"], "at least 1"),
         (["analyze", "--grid", "8", "--translate", "-1,x,0"], "'x' is not a number"),
     ]

@@ -144,7 +144,7 @@ def test_bad_files_one_line_exit_2(tmp_path, capsys):
     (["analyze", "--input", GRID, "--aperture", "9"], "reaches beyond the data"),
     (["analyze", "--input", GRID, "--centre", "1"], "two comma-separated numbers"),
     (["analyze", "--input", GRID, "--out", "/tmp"], "is a directory"),
-    (["analyze", "--input", GRID, "--out", "x.docx"], "unknown extension '.docx'"),
+    (["analyze", "--input", GRID, "--out", "x.docx"], "must end in .npz or .vtp"),
     (["fit", "/nonexistent.csv"], "no such file"),
 ])
 def test_usage_errors(args, words, capsys):

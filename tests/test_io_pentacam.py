@@ -117,7 +117,7 @@ def test_patient_identity_never_reaches_any_output(tmp_path, capsys, caplog):
     texts = [captured.out, captured.err, caplog.text]
     texts += [o.read_bytes().decode("latin-1") for o in outs]
     with np.load(outs[0]) as data:
-        meta = json.loads(str(data["meta_json"]))
+        meta = json.loads(data["meta_json"].tobytes().decode("utf-8"))
     texts.append(json.dumps(meta))
     assert meta["eye"] == "OD" and "Cornea Front Rh" in meta["device"]["general"]
     for word in identity_words():

@@ -108,7 +108,7 @@ def _compare(args: argparse.Namespace) -> int:
     if n < 1:
         raise UsageError(f"--max-coefficients must be >= 1, got {n}")
     if args.plot:
-        check_writable(args.plot)
+        check_writable(args.plot, (".png",))
     settings = replace(settings_from_args(args), k=n)
     result = analyze(settings)
     cmp = compare_bases(result, n)

@@ -32,6 +32,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..limits import DENSE_MAX_VERTICES, check_dense
 from ..operators import Operators, residuals
 from . import slicing
 from .block_lanczos import Cancelled, block_lanczos
@@ -47,7 +48,7 @@ DEFAULT_SOLVER = "slice" if slicing.available() else "block"
 #: Meshes up to this many unknowns are solved densely when ``slice`` or ``block`` is asked for.
 DENSE_SIZE = 1500
 #: Largest mesh the fallback chain hands to ``dense`` (an n × n matrix: 290 MB at 6,000).
-DENSE_FALLBACK_LIMIT = 6000
+DENSE_FALLBACK_LIMIT = DENSE_MAX_VERTICES
 
 
 @dataclass(frozen=True)
@@ -173,7 +174,8 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
     Raises
     ------
     ValueError
-        For ``k`` out of range or an unknown solver.
+        For ``k`` out of range, an unknown solver, or ``dense`` on more than
+        :data:`lbcore.limits.DENSE_MAX_VERTICES` vertices.
     """
     c, m = ops.restricted()
     n = c.shape[0]
@@ -184,6 +186,8 @@ def solve_eigenbasis(ops: Operators, k: int, solver: str = DEFAULT_SOLVER,
     if solver not in SOLVERS:
         raise ValueError(f"unknown eigensolver {solver!r}; allowed: {', '.join(SOLVERS)}")
     k = int(k)
+    if solver == "dense":
+        check_dense(n)
     if solver == "dense" or (solver in ("slice", "block") and n <= DENSE_SIZE):
         return _finish(ops, c, m, *_dense(c, m, k), "dense")
     neumann = ops.boundary == "neumann"
