@@ -22,7 +22,7 @@ from lbcore.operators import assemble
 from lbcore.spectral import project, reconstruct
 
 from .state import FIELD_NAMES, ViewerState
-from .transfer import SHARED, send_item
+from .transfer import SHARED, exit_on_terminate, send_item
 
 __all__ = ["Job", "Projections", "pipeline", "serve"]
 
@@ -181,6 +181,7 @@ def serve(conn) -> None:
     # vertices took 14.3 s instead of 10.8 s on this shared machine, stalls no shorter.
     # The compiled jet fits load (~1 s: numba and the cached code) while the window builds.
     threading.Thread(target=_warm_up, name="warm-up", daemon=True).start()
+    exit_on_terminate()  # a terminated engine unlinks its shared blocks too
     pending: Job | None = None
     while True:
         job = pending if pending is not None else conn.recv()
