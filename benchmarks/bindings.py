@@ -17,29 +17,36 @@ of a shared machine falls on both alike:
    stored copy below 5e7 non-zeros, a SHA-1 of the matrix above).
 
 2. **The basis handover**: ``app.transfer`` (the eigenvectors written into a
-   ``memfd_create`` file, its descriptor sent over the pipe, the pages mapped by the
-   receiver) against ``multiprocessing.shared_memory`` (a named POSIX block, its name
-   sent over the pipe, attached by the receiver), and the pipe itself (pickled pieces,
-   the fallback) for reference, for an (n, k) float64 basis between two processes
-   started as the viewer starts its engine (``spawn``). Timed in the sender: allocating
-   and writing the basis (the eigensolver writes into it); across the two: from the
-   send until the receiver holds a numpy array on it ("mapped") and until it has read
+   ``multiprocessing.shared_memory`` block, its name sent over the pipe, the block
+   attached and unlinked by the receiver) against the same library used bare (the
+   floor: no header, no bookkeeping), an anonymous ``memfd_create`` file whose
+   descriptor crosses the pipe by ``SCM_RIGHTS`` and is mapped read-only (Linux only),
+   and the pipe itself (pickled pieces, the fallback), for an (n, k) float64 basis
+   between two processes started as the viewer starts its engine (``spawn``). Each
+   route sends the same header (the eigenbasis without its vectors) and the sender
+   holds the basis until the receiver is done. Timed in the sender: allocating and
+   writing the basis (the eigensolver writes into it); across the two: from the send
+   until the receiver holds a numpy array on it ("mapped") and until it has read
    every page once ("read").
 
 Prints Markdown tables with medians and the ratio of the other library's time to ours.
 Run::
 
     python benchmarks/bindings.py [--grids 80,120] [--repeats 9] [--basis 20081x300]
+
+(``--grids ""`` runs the handover alone.)
 """
 
 from __future__ import annotations
 
 import argparse
+import mmap
 import multiprocessing as mp
+import os
 import platform
 import statistics
 import time
-from multiprocessing import shared_memory
+from multiprocessing import reduction, shared_memory
 
 import numpy as np
 import scipy.sparse as sp
@@ -186,73 +193,92 @@ def bench_pardiso(grid: int, repeats: int) -> tuple[int, list, str]:
 
 # --- 2. the basis handover ---------------------------------------------------------------
 
+METHODS = {"app": "app/transfer.py (`multiprocessing.shared_memory`)",
+           "shm": "`multiprocessing.shared_memory`, bare",
+           "memfd": "memfd + SCM_RIGHTS, mapped read-only",
+           "pipe": "the pipe, pickled pieces (the fallback)"}
+
+
 def _sender(conn, shape) -> None:
     """The 'engine': on each request, make a basis by one method and send it."""
     from app.transfer import SHARED, send_item
 
     source = np.asfortranarray(np.random.default_rng(2).standard_normal(shape))
-    held = None
-    while True:
-        method = conn.recv()
-        if method is None:
-            return
+    nbytes = 8 * shape[0] * shape[1]
+    # the header every route sends: the basis without its vectors
+    head = Eigenbasis(np.zeros(shape[1]), np.empty((shape[0], 0)), "bench", 0.0)
+    while (method := conn.recv()) is not None:
         t0 = time.perf_counter()
-        if method == "memfd" or method == "pipe":
-            vectors = SHARED.allocate(shape, order="F") if method == "memfd" else \
+        shm = fd = None
+        if method in ("app", "pipe"):
+            vectors = SHARED.allocate(shape, order="F") if method == "app" else \
                 np.empty(shape, order="F")
-            vectors[...] = source
-            made = time.perf_counter() - t0
-            basis = Eigenbasis(np.zeros(shape[1]), vectors, "bench", 0.0)
-            t_send = time.perf_counter()
-            send_item(conn, ("eigen", 1, (None, basis, (made, t_send))),
-                      shared=method == "memfd")
-            del basis  # `vectors` is let go after the receiver is done, as for shm
-        else:
-            shm = shared_memory.SharedMemory(create=True, size=8 * shape[0] * shape[1])
+        elif method == "shm":
+            shm = shared_memory.SharedMemory(create=True, size=nbytes)
             vectors = np.ndarray(shape, dtype=np.float64, buffer=shm.buf, order="F")
-            vectors[...] = source
-            made = time.perf_counter() - t0
-            t_send = time.perf_counter()
-            # the same header as the memfd route sends (the basis without its vectors)
-            head = Eigenbasis(np.zeros(shape[1]), np.empty((shape[0], 0)), "bench", 0.0)
-            conn.send(("shm", shm.name, shape, head, (made, t_send)))
-            held = (shm, vectors)
+        else:
+            fd = os.memfd_create("bench-basis", os.MFD_CLOEXEC)
+            os.ftruncate(fd, nbytes)
+            vectors = np.ndarray(shape, dtype=np.float64, buffer=mmap.mmap(fd, nbytes),
+                                 order="F")
+        vectors[...] = source
+        made = time.perf_counter() - t0
+        t_send = time.perf_counter()
+        if method in ("app", "pipe"):
+            basis = Eigenbasis(np.zeros(shape[1]), vectors, "bench", 0.0)
+            send_item(conn, ("eigen", 1, (None, basis, (made, t_send))),
+                      shared=method == "app")
+            send_item(conn, ("done", 1, 0.0))  # as the engine ends a job
+            del basis
+        elif method == "shm":
+            conn.send(("shm", 1, (head, shm.name, shape, (made, t_send))))
+        else:
+            conn.send(("memfd", 1, (head, nbytes, shape, (made, t_send))))
+            reduction.send_handle(conn, fd, None)
         conn.recv()  # the receiver is done with it
-        vectors = None
-        if held is not None:
-            shm, vectors = held
-            del vectors
+        del vectors
+        if shm is not None:
             shm.close()
             shm.unlink()
-            held = None
+        if fd is not None:
+            os.close(fd)
 
 
 def _receive(conn, method: str, items):
     conn.send(method)
     if method == "shm":
-        _, name, shape, _, (made, t_send) = conn.recv()
+        _, _, (_, name, shape, (made, t_send)) = conn.recv()
         shm = shared_memory.SharedMemory(name=name)
         # (Python < 3.13 registers the attached block with the resource tracker too;
         # both processes share one tracker here, so the sender's unlink clears it.)
         vectors = np.ndarray(shape, dtype=np.float64, buffer=shm.buf, order="F")
-        t_mapped = time.perf_counter()
-        total = float(vectors.sum())
-        t_read = time.perf_counter()
-        del vectors
-        shm.close()
+    elif method == "memfd":
+        _, _, (_, nbytes, shape, (made, t_send)) = conn.recv()
+        fd = reduction.recv_handle(conn)
+        try:
+            pages = mmap.mmap(fd, nbytes, access=mmap.ACCESS_READ)
+        finally:
+            os.close(fd)
+        vectors = np.ndarray(shape, dtype=np.float64, buffer=pages, order="F")
     else:
         kind, _, (_, basis, (made, t_send)) = next(items)
         assert kind == "eigen", kind
-        t_mapped = time.perf_counter()
-        total = float(basis.vectors.sum())
-        t_read = time.perf_counter()
+        vectors = basis.vectors
         del basis
+    t_mapped = time.perf_counter()
+    total = float(vectors.sum())
+    t_read = time.perf_counter()
+    del vectors
+    if method == "shm":
+        shm.close()
+    elif method in ("app", "pipe"):
+        assert next(items)[0] == "done"
     conn.send("done")
     return made, t_mapped - t_send, t_read - t_send, total
 
 
 def bench_transfer(shape, repeats: int):
-    from app.transfer import SharedArrays, receive_items
+    from app.transfer import receive_items
 
     ctx = mp.get_context("spawn")
     here, there = ctx.Pipe()
@@ -260,7 +286,7 @@ def bench_transfer(shape, repeats: int):
     proc.start()
     there.close()
     items = receive_items(here)
-    methods = ["memfd", "shm", "pipe"] if SharedArrays.available() else ["shm", "pipe"]
+    methods = [m for m in METHODS if m != "memfd" or hasattr(os, "memfd_create")]
     times = {m: ([], [], []) for m in methods}
     sums = set()
     for r in range(repeats + 1):
@@ -307,14 +333,12 @@ def main() -> None:
     print(f"Basis handover, {n:,} × {k} float64 ({8 * n * k / 1e6:.0f} MB), two processes "
           f"(spawn); the receiver saw the same values every time: {agree}\n")
     print("| method | allocate + write, sender ms | send → mapped ms | send → read once ms | "
-          "mapped / memfd | read / memfd |")
+          "mapped / app | read / app |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
-    base = result.get("memfd")
-    names = {"memfd": "memfd + SCM_RIGHTS (app/transfer.py)",
-             "shm": "multiprocessing.shared_memory", "pipe": "pipe, pickled pieces (fallback)"}
+    base = result["app"]
     for m, (made, mapped, read) in result.items():
-        ratio = (f"{mapped / base[1]:.2f} | {read / base[2]:.2f}" if base else "– | –")
-        print(f"| {names[m]} | {made:.1f} | {mapped:.2f} | {read:.1f} | {ratio} |")
+        print(f"| {METHODS[m]} | {made:.1f} | {mapped:.2f} | {read:.1f} | "
+              f"{mapped / base[1]:.2f} | {read / base[2]:.2f} |")
 
 
 if __name__ == "__main__":
