@@ -209,6 +209,7 @@ class SharedArrays:
         block.sent = True
         if os.name == "nt":  # a Windows block lives only while a handle on it is open:
             self._last_sent = block  # kept until the next is sent, for the window to attach
+
     def unlink_all(self) -> None:
         """Unlink every name this allocator made and did not unlink (any still there)."""
         for name in list(self._names):
