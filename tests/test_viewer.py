@@ -340,9 +340,9 @@ def test_closing_the_window_mid_solve_leaves_no_shared_memory(qtbot):
                           check_params_cb=lambda text: text.startswith("eigensolve")):
         w.show()
     engine = psutil.Process(w.runner._process.pid)
-    # the solver's block made, not yet sent (the window unlinks what it receives)
-    qtbot.waitUntil(lambda: len(blocks()) > 0, timeout=60_000)
-    assert w.eigenbasis is None
+    # the solver's block made and not yet sent (the window unlinks what it receives), or a
+    # partial basis already in the window
+    qtbot.waitUntil(lambda: len(blocks()) > 0 or w.eigenbasis is not None, timeout=60_000)
     w.close()  # asks the engine to stop, terminates it half a second later
     engine.wait(20)
     assert blocks() == []
