@@ -339,6 +339,33 @@ def test_turn_queue_runs_one_task_per_turn_latest_per_key(qtbot):
     assert ran[-1] == "e" and len(q) == 0
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(sys.platform != "linux", reason="lists the blocks in /dev/shm")
+def test_closing_the_window_mid_solve_leaves_no_shared_memory(qtbot):
+    # The end state of the real close path, whichever way the engine ends (it stops,
+    # or is terminated half a second after being asked); each way of removing a block
+    # is tested on its own in test_transfer.py.
+    import os
+
+    from app.transfer import PREFIX
+
+    def blocks():
+        return [n for n in os.listdir("/dev/shm") if n.startswith(f"{PREFIX}{engine.pid}_")]
+
+    w = MainWindow(replace(SMALL, grid=40, kmax=150))  # 5,025 vertices: spectrum slicing
+    qtbot.addWidget(w)
+    with qtbot.waitSignal(w.runner.stage, timeout=60_000,
+                          check_params_cb=lambda text: text.startswith("eigensolve")):
+        w.show()
+    engine = psutil.Process(w.runner._process.pid)
+    # the solver's block made and not yet sent (the window unlinks what it receives), or a
+    # partial basis already in the window
+    qtbot.waitUntil(lambda: len(blocks()) > 0 or w.eigenbasis is not None, timeout=60_000)
+    w.close()  # asks the engine to stop, terminates it half a second later
+    engine.wait(20)
+    assert blocks() == []
+
+
 def test_dragging_rotates_all_linked_views_and_p_picks(window, qtbot):
     from PySide6.QtCore import QPoint, QPointF, Qt
 
