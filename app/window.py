@@ -41,6 +41,7 @@ from lbcore.fields import FIELD_INFO, field_values
 from lbcore.mesh import lattice_subset
 from lbcore.spectral import Truncation, dna_distance, shape_dna
 
+from .batch import BatchBrowser
 from .control_ranges import check_fits
 from .controls import ControlPanel
 from .spectrum import SpectrumPanel
@@ -252,10 +253,13 @@ class MainWindow(QMainWindow):
         load = QAction("&Open session…", self)
         load.setShortcut(QKeySequence.StandardKey.Open)
         load.triggered.connect(self._load_dialog)
+        batch = QAction("Open &batch…", self)
+        batch.setToolTip("A folder written by lbcore batch or lbcore cohort: its table and map")
+        batch.triggered.connect(self._batch_dialog)
         quit_ = QAction("&Quit", self)
         quit_.setShortcut(QKeySequence.StandardKey.Quit)
         quit_.triggered.connect(self.close)
-        for a in (export, save, load, quit_):
+        for a in (export, save, load, batch, quit_):
             file.addAction(a)
         view = self.menuBar().addMenu("&View")
         self.top_action = QAction("&Top view (map)", self, checkable=True)
@@ -744,6 +748,48 @@ class MainWindow(QMainWindow):
         path, _ = QFileDialog.getOpenFileName(self, "Open session", "", "Sessions (*.json)")
         if path:
             self._ask(self.load_session, path)
+
+    # -- batches ---------------------------------------------------------------------------
+    def open_batch(self, folder: str | Path) -> BatchBrowser:
+        """Show a batch's table and map; choosing a surface there opens it in the views.
+
+        Raises
+        ------
+        ValueError
+            If the folder holds no batch.
+        """
+        browser = BatchBrowser(str(folder), self)
+        browser.chosen.connect(self._batch_chosen)
+        self.batch_browser = browser
+        browser.show()
+        return browser
+
+    def _batch_dialog(self) -> None:
+        folder = QFileDialog.getExistingDirectory(self, "Open batch", "")
+        if folder:
+            self._ask(self.open_batch, folder)
+
+    def _batch_chosen(self, settings: object, label: str) -> None:
+        """A surface chosen in the batch browser: its model settings into the controls."""
+        if settings is None:
+            self.statusBar().showMessage(f"{label}: no model surface to show (a file input, "
+                                         "or its analysis failed)")
+            return
+        st = self.shown or self.base
+        candidate = replace(
+            st, params=settings.params, grid=settings.grid, noise=settings.snr_db is not None,
+            snr_db=st.snr_db if settings.snr_db is None else settings.snr_db,
+            seed=settings.seed, rotate=settings.rotate, translate=settings.translate,
+            scale=settings.scale, curvature=settings.curvature)
+        try:
+            check_fits(candidate, self.controls)
+        except ValueError as exc:
+            self.statusBar().showMessage(f"{label}: {exc}")
+            return
+        self.base = candidate
+        self.controls.set_state(self.base)
+        self.statusBar().showMessage(f"{label} from the batch")
+        self.request()
 
     def _export_dialog(self) -> None:
         dlg = ExportDialog(self)

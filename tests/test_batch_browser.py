@@ -73,3 +73,29 @@ def test_browser_opens_ten_thousand_rows_sorts_numbers_and_chooses(qtbot, tmp_pa
 def test_a_folder_without_a_batch_is_refused(tmp_path):
     with pytest.raises(ValueError, match="not a batch folder"):
         open_batch(tmp_path)
+
+
+def test_a_surface_chosen_in_the_batch_opens_in_the_views(qtbot, tmp_path):
+    from app.state import ViewerState
+    from app.window import MainWindow
+
+    folder = fake_batch(tmp_path / "b", n=50)
+    w = MainWindow(ViewerState(grid=40, kmax=40, k=20))
+    qtbot.addWidget(w)
+    w.show()
+    with qtbot.waitSignal(w.computed, timeout=120_000):
+        pass
+    browser = w.open_batch(folder)
+    row = browser.view.rows[7]
+    with qtbot.waitSignal(w.computed, timeout=120_000):
+        browser.select_row(7)
+    # the views show the chosen surface, its parameters as the sliders hold them (to their step)
+    from lbcore.analysis import build_surface
+    from lbcore.model import PARAM_INFO
+
+    shown = w.shown
+    assert shown.seed == 7 and shown.grid == 40
+    assert abs(shown.params.h0 - float(row["h0"])) <= PARAM_INFO["h0"].step / 2 + 1e-12
+    np.testing.assert_allclose(w.surface.vertices, build_surface(shown.settings()).vertices,
+                               atol=1e-12)
+    w.close()
