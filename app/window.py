@@ -154,7 +154,7 @@ class MainWindow(QMainWindow):
         self.eigensolves = 0
         self._gc_frozen = False
         self._coarse: tuple[np.ndarray, np.ndarray] | None = None
-        self._coarse_key: tuple[int, int] | None = None  # (grid, vertices) of _coarse
+        self._coarse_key: tuple[int, str, int] | None = None  # (grid, rim, vertices) of _coarse
 
         self.controls = ControlPanel()
         self.controls.set_state(self.base)
@@ -417,14 +417,15 @@ class MainWindow(QMainWindow):
         grid = self.pending.grid if self.pending is not None else None
         if n <= QUICK_VERTICES or grid is None:
             return None
+        rim = self.pending.settings().rim
         step = 2
         while n / step**2 > QUICK_VERTICES:
             step += 1
-        if self._coarse_key == (grid, n):  # every geometry change of one mesh: reuse it
+        if self._coarse_key == (grid, rim, n):  # every geometry change of one mesh: reuse it
             return self._coarse
-        ids, _ = lattice_subset(grid, 1)
-        subset = lattice_subset(grid, step) if len(ids) == n else None  # else not that lattice
-        self._coarse_key = (grid, n)
+        ids, _ = lattice_subset(grid, 1, rim)
+        subset = lattice_subset(grid, step, rim) if len(ids) == n else None  # else not it
+        self._coarse_key = (grid, rim, n)
         return subset
 
     def _show_reconstruction(self, now: bool = False) -> None:

@@ -22,6 +22,7 @@ import numpy as np
 
 from .curvature import DEFAULT_METHOD, CurvatureEstimate, estimate_curvature, relative_rms
 from .eigen import DEFAULT_SOLVER, Eigenbasis, solve_eigenbasis
+from .mesh import DEFAULT_RIM
 from .model import PRESETS, CorneaParams
 from .operators import Operators, assemble
 from .spectral import DNA_BANDWIDTH, dna_distance, project, reconstruct, shape_dna
@@ -62,6 +63,9 @@ class Settings:
         Model parameters (default: the paper's test A).
     grid : int
         Lattice steps across the radius; 40, 80, 120 give 5,025, 20,081 and 45,225 vertices.
+    rim : {"circle", "lattice"}
+        Rim of the mesh: boundary vertices on the aperture's circle (default) or
+        the lattice's staircase (:func:`lbcore.mesh.disk_mesh`).
     snr_db : float or None
         awgn noise level, dB; ``None`` for none.
     snr_mode : {"default", "measured"}
@@ -86,6 +90,7 @@ class Settings:
 
     params: CorneaParams = field(default_factory=lambda: PRESETS["A"])
     grid: int = 80
+    rim: str = DEFAULT_RIM
     snr_db: float | None = None
     snr_mode: str = "default"
     seed: int = 0
@@ -106,7 +111,7 @@ class Settings:
 def build_surface(settings: Settings) -> Surface:
     """The model surface with noise, then the rigid motion, then the scaling."""
     surf = model_surface(settings.params, settings.grid, settings.snr_db, settings.seed,
-                         settings.snr_mode)
+                         settings.snr_mode, settings.rim)
     if any(settings.rotate) or any(settings.translate):
         surf = moved(surf, euler_rotation(*settings.rotate), np.asarray(settings.translate))
     if settings.scale != 1.0:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .mesh import disk_mesh
+from .mesh import DEFAULT_RIM, disk_mesh
 from .model import CorneaParams, evaluate, exact_curvature
 
 __all__ = [
@@ -44,7 +44,9 @@ class Surface:
     params : CorneaParams or None
         The model parameters, for model surfaces.
     xy : ndarray, shape (n_vertices, 2)
-        Parametric (undisplaced) positions, mm; used for the r < 4.5 mm masks.
+        Parametric (undisplaced) positions, mm: where each vertex sits in the
+        model's plane (for the ``circle`` rim, the boundary ones on the circle),
+        so noise and motion leave them alone; used for the r < 4.5 mm masks.
     """
 
     vertices: np.ndarray
@@ -102,6 +104,7 @@ def model_surface(
     snr_db: float | None = None,
     seed: int = 0,
     snr_mode: str = "default",
+    rim: str = DEFAULT_RIM,
 ) -> Surface:
     """Mesh the model over its aperture, optionally with seeded white noise on z.
 
@@ -118,12 +121,17 @@ def model_surface(
         Seed of ``numpy.random.default_rng`` for the noise.
     snr_mode : {"default", "measured"}
         See :func:`awgn_sigma`.
+    rim : {"circle", "lattice"}
+        The mesh's rim (:func:`lbcore.mesh.disk_mesh`): on the aperture's circle
+        (default) or the lattice's staircase.
 
     Returns
     -------
     Surface
+        Elevation, thickness and the exact fields are evaluated at the mesh's
+        own vertex positions (the rim vertices where the ``circle`` rim puts them).
     """
-    xy, faces = disk_mesh(grid, params.aperture)
+    xy, faces = disk_mesh(grid, params.aperture, rim)
     geom = evaluate(params, xy[:, 0], xy[:, 1])
     z = geom.z.copy()
     if snr_db is not None:

@@ -18,7 +18,7 @@ from pathlib import Path
 from ..analysis import Settings
 from ..curvature import ESTIMATORS
 from ..eigen import DEFAULT_SOLVER, SOLVERS
-from ..mesh import DENSITIES, grid_for_density
+from ..mesh import DEFAULT_RIM, DENSITIES, RIMS, grid_for_density
 from ..model import PARAM_NAMES, PRESETS
 from ..operators import BOUNDARY_CONDITIONS
 
@@ -96,6 +96,9 @@ def add_surface_options(p: argparse.ArgumentParser) -> None:
     dens = p.add_mutually_exclusive_group()
     dens.add_argument("--density", type=int, help=f"vertices: {', '.join(map(str, DENSITIES))}")
     dens.add_argument("--grid", type=int, help="lattice steps across the radius (2-400)")
+    p.add_argument("--rim", default=DEFAULT_RIM, choices=RIMS,
+                   help="mesh rim: vertices on the aperture's circle, or the lattice's "
+                        f"staircase (default {DEFAULT_RIM})")
     p.add_argument("--snr", type=number, help="awgn noise, dB (default: no noise)")
     p.add_argument("--snr-mode", default="default", choices=["default", "measured"])
     p.add_argument("--seed", type=int, default=0, help="noise and start-vector seed")
@@ -131,7 +134,8 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
     else:
         grid = 80
     return Settings(
-        params=params, grid=grid, snr_db=args.snr, snr_mode=args.snr_mode, seed=args.seed,
+        params=params, grid=grid, rim=args.rim, snr_db=args.snr, snr_mode=args.snr_mode,
+        seed=args.seed,
         rotate=args.rotate, translate=args.translate, scale=args.scale, k=args.k,
         curvature=args.curvature, curvature_options=tuple(args.curv_opts),
         boundary=args.boundary, solver=args.solver,

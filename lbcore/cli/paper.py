@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
-from ..mesh import DENSITIES, grid_for_density
+from ..mesh import DEFAULT_RIM, DENSITIES, RIMS, grid_for_density
 from ..model import PRESETS
 from .options import UsageError, number, parse_assignment
 
@@ -20,6 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     gd = g.add_mutually_exclusive_group()
     gd.add_argument("--density", type=int, help=f"vertices: {', '.join(map(str, DENSITIES))}")
     gd.add_argument("--grid", type=int, help="lattice steps across the radius")
+    g.add_argument("--rim", default=DEFAULT_RIM, choices=RIMS,
+                   help=f"mesh rim (default {DEFAULT_RIM})")
     g.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
     g.add_argument("--set", dest="sets", action="append", type=parse_assignment, default=[],
                    metavar="NAME=VALUE", help="change the reference surface")
@@ -62,13 +64,13 @@ def _figure(args: argparse.Namespace) -> int:
     grid = (grid_for_density(args.density) if args.density is not None
             else args.grid if args.grid is not None else 80)
     options = FigureOptions(grid=grid, params=params, seed=args.seed, jobs=args.jobs,
-                            fig4_steps=args.steps)
+                            fig4_steps=args.steps, rim=args.rim)
     if args.snr is not None:
         options = replace(options, snr_db=args.snr, snr_fig3=args.snr)
     if args.grid is not None or args.density is not None:
         # a chosen density also shrinks Fig. 2's sweep and Fig. 3's largest k to fit
         grids = tuple(sorted({max(4, grid // 2), grid, grid + grid // 2}))
-        n = len(disk_mesh(grid)[0])
+        n = len(disk_mesh(grid, rim=args.rim)[0])
         ks = tuple(k for k in options.fig3_k if k < n) or (min(5, n - 1),)
         options = replace(options, grids=grids if grid != 80 else options.grids, fig3_k=ks,
                           fig4_k=min(options.fig4_k, n - 1))

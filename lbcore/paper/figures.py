@@ -22,6 +22,7 @@ import numpy as np
 from ..analysis import FIELDS, Settings, analyze, build_surface
 from ..curvature import estimate_curvature
 from ..eigen import slicing
+from ..mesh import DEFAULT_RIM
 from ..model import PRESETS, CorneaParams, evaluate
 from .accuracy import DEFAULT_METHODS, measure
 
@@ -54,6 +55,8 @@ class FigureOptions:
         Eigenpairs per surface in Fig. 4.
     grids : tuple of int
         The densities of Fig. 2.
+    rim : {"circle", "lattice"}
+        The mesh's rim (:func:`lbcore.mesh.disk_mesh`).
     """
 
     grid: int = 80
@@ -66,10 +69,12 @@ class FigureOptions:
     fig4_steps: int = 100
     fig4_k: int = 100
     grids: tuple[int, ...] = (40, 80, 120)
+    rim: str = DEFAULT_RIM
 
     def settings(self, **changes: object) -> Settings:
         """Analysis settings for the reference surface, with changes."""
-        base = Settings(params=self.params, grid=self.grid, snr_db=self.snr_db, seed=self.seed)
+        base = Settings(params=self.params, grid=self.grid, rim=self.rim, snr_db=self.snr_db,
+                        seed=self.seed)
         return base.with_changes(**changes) if changes else base
 
 
@@ -171,8 +176,8 @@ def figure_1(out: Path, opt: FigureOptions) -> list[Path]:
 
 # --------------------------------------------------------------------------- Fig. 2
 def _fig2_cell(args: tuple) -> dict:
-    params, grid, snr, seed = args
-    s = build_surface(Settings(params=params, grid=grid, snr_db=snr, seed=seed))
+    params, grid, snr, seed, rim = args
+    s = build_surface(Settings(params=params, grid=grid, rim=rim, snr_db=snr, seed=seed))
     results = measure(s, snr, DEFAULT_METHODS)
     maps = {name: est.gaussian for (name, _), (_, est) in zip(DEFAULT_METHODS, results,
                                                                strict=True)}
@@ -192,7 +197,7 @@ def figure_2(out: Path, opt: FigureOptions) -> list[Path]:
     from .render import Panel, save_page
 
     snrs = (None, 90.0, 80.0, 70.0)
-    cells = [(opt.params, g, s, opt.seed) for g in opt.grids for s in snrs]
+    cells = [(opt.params, g, s, opt.seed, opt.rim) for g in opt.grids for s in snrs]
     prog = Progress(len(cells), "fig2")
     results = _map(_fig2_cell, cells, opt.jobs, prog)
     by = {(r["grid"], r["snr"]): r for r in results}
