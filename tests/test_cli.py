@@ -68,6 +68,11 @@ def test_paper_density_and_distance_between_moved_copies(tmp_path):
         (["analyze", "--out", "/nonexistent/dir/a.npz"], "not a writable directory"),
         (["distance", "/nonexistent.npz", "/nonexistent.npz"], "no such file"),
         (["analyze", "--curvature", "magic"], "invalid choice"),
+        (["analyze", "--rim", "square"], "invalid choice"),
+        (["convergence", "--grids", "20,10"], "--grids must be ascending"),
+        (["convergence", "--grids", "a,b"], "--grids takes comma-separated integers"),
+        (["convergence", "--modes", "1"], "--modes must be at least 2"),
+        (["convergence", "--grids", "3,4", "--modes", "40"], "modes must be below"),
     ],
 )
 def test_bad_input_is_one_line_and_status_2(args, words):
@@ -76,6 +81,32 @@ def test_bad_input_is_one_line_and_status_2(args, words):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_rim_option_reaches_the_mesh(capsys):
+    areas = {}
+    for rim in ("circle", "lattice"):
+        assert main(["analyze", "--grid", "12", "--k", "5", "--rim", rim, "--out",
+                     "/dev/null", "--json"]) == 0
+        areas[rim] = json.loads(capsys.readouterr().out)
+    # same vertices; the circle's rim lowers the eigenvalues (the area is larger)
+    assert areas["circle"]["n_vertices"] == areas["lattice"]["n_vertices"] == 441
+    assert areas["circle"]["eigenvalues"][1] < 0.97 * areas["lattice"]["eigenvalues"][1]
+
+
+def test_convergence_table_and_json(capsys):
+    assert main(["convergence", "--surface", "disc", "--boundary", "both", "--modes", "6",
+                 "--grids", "10,20", "--solver", "arpack"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0].startswith("| surface | boundary | rim | vertices | area error %")
+    assert len(lines) == 2 + 4 and "| disc | dirichlet | circle | 1,257 |" in lines[-1]
+    assert main(["convergence", "--surface", "cap", "--modes", "5", "--grids", "8,16",
+                 "--rim", "lattice", "--json", "--solver", "arpack"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["n_vertices"] for r in rows] == [197, 797]
+    assert rows[0]["order"] is None and rows[1]["order"] > 0.5
+    assert all(r["rim"] == "lattice" and r["surface"] == "cap" for r in rows)
+    assert rows[1]["area_error_pct"] < -1.0  # the staircase
 
 
 def test_distance_rejects_a_foreign_file(tmp_path):

@@ -1,8 +1,9 @@
 """The ``lbcore`` command line.
 
 One module per family of commands, each adding its sub-parsers in ``register``:
-:mod:`.analyze` (``analyze``, ``distance``) and :mod:`.paper` (``figure``,
-``curvature-table``); :mod:`.options` holds what they share. Bad input exits with
+:mod:`.analyze` (``analyze``, ``distance``), :mod:`.paper` (``figure``,
+``curvature-table``) and :mod:`.convergence` (``convergence``); :mod:`.options`
+holds what they share. Bad input exits with
 status 2 and one line on stderr; never a traceback.
 """
 
@@ -13,7 +14,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
-from . import analyze, paper
+from . import analyze, convergence, paper
 from .options import Parser, UsageError, parse_assignment
 
 __all__ = ["main", "build_parser", "parse_assignment"]
@@ -21,7 +22,7 @@ __all__ = ["main", "build_parser", "parse_assignment"]
 log = logging.getLogger(__name__)
 
 #: The command modules, in the order ``lbcore --help`` lists them.
-COMMAND_MODULES = (analyze, paper)
+COMMAND_MODULES = (analyze, paper, convergence)
 
 
 def build_parser() -> argparse.ArgumentParser:

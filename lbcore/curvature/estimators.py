@@ -465,7 +465,7 @@ def estimate_noise(vertices: np.ndarray, faces: np.ndarray,
 
     The residuals of unweighted quartic fits over 3-ring neighbourhoods, per
     degree of freedom; the median over (an even sample of at most 4,000 of) the
-    vertices with full neighbourhoods,
+    vertices with full neighbourhoods (of the most common size, the interior's),
     corrected to a mean for a χ² distribution. A clean analytic surface gives
     its fitting error (a few nm or less here).
     """
@@ -474,13 +474,16 @@ def estimate_noise(vertices: np.ndarray, faces: np.ndarray,
     edges = _edges(faces) if edges is None else edges
     nbr = _neighbourhoods(faces, len(vertices), 3)
     count = (nbr >= 0).sum(axis=1)
-    full = np.flatnonzero(count == count.max())
+    # The interior's neighbourhood size is the most common one (the largest can be
+    # a few vertices of higher valence, as next to the circle rim of disk_mesh).
+    full = np.flatnonzero(count == np.bincount(count).argmax())
     # A median needs no more than a few thousand vertices: an even sample of them.
     at = full[np.linspace(0, len(full) - 1, min(len(full), _NOISE_SAMPLE)).astype(int)]
     _, var, nbr_count = _fit_jets(vertices, faces, rings=3, degree=4, width=None, at=at,
                                   nbr=nbr, edges=edges)
-    full = nbr_count == nbr_count.max()
-    dof = int(nbr_count.max()) - 15
+    size = np.bincount(nbr_count).argmax()
+    full = nbr_count == size
+    dof = int(size) - 15
     sample = var[full & np.isfinite(var)]
     if sample.size == 0:
         return 0.0
