@@ -198,7 +198,7 @@ def cap_degrees(theta0: float, n: int, boundary: str = "neumann") -> list[tuple[
         while True:
             roots = _roots_in_degree(m, theta0, boundary, nu_max)
             if not roots:
-                break  # higher orders start higher still (ν > m - 1 at least)
+                break  # the first root grows with the order: none above either
             found.extend((r, m) for r in roots for _ in range(1 if m == 0 else 2))
             m += 1
         found.sort()
