@@ -34,6 +34,7 @@ from .fields import FIELDS, PAPER_FIELDS, field_values
 from .io import read_surface
 from .io.writers import check_out_path, write_mesh
 from .limits import check_k, check_settings, lattice_vertex_count
+from .mesh import DEFAULT_RIM
 from .model import PRESETS, CorneaParams
 from .npzfile import read_arrays, read_headers
 from .operators import Operators, assemble
@@ -117,6 +118,9 @@ class Settings:
         Model parameters (default: the paper's test A).
     grid : int
         Lattice steps across the radius; 40, 80, 120 give 5,025, 20,081 and 45,225 vertices.
+    rim : {"circle", "lattice"}
+        Rim of the mesh: boundary vertices on the aperture's circle (default) or
+        the lattice's staircase (:func:`lbcore.mesh.disk_mesh`).
     snr_db : float or None
         awgn noise level, dB; ``None`` for none.
     snr_mode : {"default", "measured"}
@@ -146,6 +150,7 @@ class Settings:
 
     params: CorneaParams = field(default_factory=lambda: PRESETS["A"])
     grid: int = 80
+    rim: str = DEFAULT_RIM
     snr_db: float | None = None
     snr_mode: str = "default"
     seed: int = 0
@@ -195,7 +200,7 @@ def build_surface(settings: Settings) -> Surface:
     settings = checked_settings(settings)
     if settings.input is None:
         surf = model_surface(settings.params, settings.grid, settings.snr_db, settings.seed,
-                             settings.snr_mode)
+                             settings.snr_mode, settings.rim)
     else:
         surf = settings.input.read(settings.grid)
         if settings.snr_db is not None:

@@ -274,7 +274,8 @@ def fit_zernike(
     qb = q.T @ b
     coef = np.linalg.solve(r, qb) if np.all(np.abs(np.diag(r)) > 0) else \
         np.linalg.lstsq(basis * sw[:, None], b, rcond=None)[0]
-    resid = float(np.sqrt(max(b @ b - qb @ qb, 0.0)))
+    # the residual itself, not √(|b|² − |Qᵀb|²): that difference cancels to round-off of |b|²
+    resid = float(np.linalg.norm(b - q @ qb))
     return ZernikeFit(coef, float(pupil_radius), (float(centre[0]), float(centre[1])), resid)
 
 

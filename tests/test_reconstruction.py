@@ -140,22 +140,22 @@ def test_fit_conic_recovers_either_orientation_and_rejects_bad_input():
     assert np.isnan(true.height(np.array([[20.0, 0.0, 0.0]]))[0])  # past its rim
 
 
-#: Test A, 80 dB, 1,257 vertices: (overall, interior, rim) µm at k = 5, 25, 50, against the
+#: Test A, 80 dB, 1,257 vertices (rim on the circle): (overall, interior, rim) µm at k = 5, 25, 50, against the
 #: noise-free surface (measured with the dense solver; ARPACK agrees).
 GOLDEN = {
-    ("neumann", "coordinates"): [(621.472, 516.332, 934.313), (140.004, 96.438, 248.013),
-                                 (95.387, 60.349, 176.918)],
-    ("dirichlet", "coordinates"): [(7051.151, 5258.837, 11810.358),
-                                   (5067.779, 2176.843, 10530.573),
-                                   (4479.586, 1374.538, 9696.497)],
-    ("boundary", "coordinates"): [(70.064, 76.444, 33.256), (11.458, 12.074, 8.505),
-                                  (7.105, 7.457, 5.438)],
-    ("neumann", "residual"): [(19.119, 20.883, 8.851), (13.681, 14.943, 6.341),
-                              (8.729, 9.269, 6.054)],
-    ("dirichlet", "residual"): [(19.16, 19.8, 16.302), (12.481, 11.739, 15.128),
-                                (9.166, 7.281, 14.497)],
-    ("boundary", "residual"): [(17.221, 19.167, 2.915), (10.658, 11.758, 3.639),
-                               (6.244, 6.891, 2.091)],
+    ("neumann", "coordinates"): [(628.831, 534.067, 885.416), (139.949, 102.881, 217.513),
+                                 (94.558, 64.832, 157.546)],
+    ("dirichlet", "coordinates"): [(6732.418, 4896.223, 11293.698),
+                                   (4660.081, 1835.639, 9295.188),
+                                   (4155.971, 1140.73, 8378.487)],
+    ("boundary", "coordinates"): [(74.599, 80.064, 49.407), (11.896, 12.486, 9.761),
+                                  (7.323, 7.798, 5.292)],
+    ("neumann", "residual"): [(19.155, 20.954, 8.141), (13.893, 15.206, 6.079),
+                              (8.89, 9.56, 5.257)],
+    ("dirichlet", "residual"): [(19.27, 19.902, 15.065), (12.693, 12.015, 13.4),
+                                (9.41, 7.694, 12.45)],
+    ("boundary", "residual"): [(17.639, 19.571, 4.628), (10.976, 12.056, 4.697),
+                               (6.742, 7.404, 2.9)],
 }
 
 
@@ -174,7 +174,7 @@ def test_the_boundary_basis_answers_the_rim_artifact(noisy, prepared):
     surf, ref = noisy
     today = reconstruction_errors(prepared[("neumann", "coordinates")].positions(50),
                                   ref.vertices, surf.xy)
-    assert today["rim_rms_um"] > 2.5 * today["interior_rms_um"]
+    assert today["rim_rms_um"] > 2 * today["interior_rms_um"]  # the rim artifact
     for target in TARGETS:
         e = reconstruction_errors(prepared[("boundary", target)].positions(50),
                                   ref.vertices, surf.xy)

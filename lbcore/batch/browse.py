@@ -86,7 +86,8 @@ class BatchView:
             params = PRESETS["A"].with_values(**{n: float(row[n]) for n in PARAM_NAMES})
             snr = row.get("snr_db", "")
             return Settings(
-                params=params, grid=int(row["grid"]), snr_db=float(snr) if snr else None,
+                params=params, grid=int(row["grid"]), rim=row.get("rim") or "circle",
+                snr_db=float(snr) if snr else None,
                 snr_mode=row.get("snr_mode") or "default", seed=int(row["seed"]),
                 rotate=tuple(float(v) for v in row["rotate_deg"].split(",")),
                 translate=tuple(float(v) for v in row["translate_mm"].split(",")),

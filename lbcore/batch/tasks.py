@@ -107,7 +107,7 @@ def _row_of(task: Task, result: Analysis) -> tuple[dict[str, Any], dict[str, np.
         for name in PARAM_NAMES:
             row[name] = float(getattr(s.params, name))
     # what else makes the surface, so that a row alone reproduces it
-    row.update(grid=s.grid, snr_db=s.snr_db, snr_mode=s.snr_mode, seed=s.seed,
+    row.update(grid=s.grid, rim=s.rim, snr_db=s.snr_db, snr_mode=s.snr_mode, seed=s.seed,
                rotate_deg=",".join(repr(float(v)) for v in s.rotate),
                translate_mm=",".join(repr(float(v)) for v in s.translate), scale=s.scale,
                curvature=s.curvature, boundary=s.boundary)

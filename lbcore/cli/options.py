@@ -21,7 +21,7 @@ from ..eigen import DEFAULT_SOLVER, SOLVERS
 from ..io import FORMATS, READERS
 from ..io.grid import UNIT_SCALE
 from ..limits import SETTING_LIMITS, limits_table
-from ..mesh import DENSITIES, grid_for_density
+from ..mesh import DEFAULT_RIM, DENSITIES, RIMS, grid_for_density
 from ..model import PARAM_NAMES, PRESETS
 from ..operators import BOUNDARY_CONDITIONS
 
@@ -193,6 +193,9 @@ def add_surface_options(p: argparse.ArgumentParser) -> None:
     dens.add_argument("--density", type=int, help=f"vertices: {', '.join(map(str, DENSITIES))}")
     dens.add_argument("--grid", type=int, help="lattice steps across the radius "
                       f"({SETTING_LIMITS['grid'].range_text()})")
+    p.add_argument("--rim", default=DEFAULT_RIM, choices=RIMS,
+                   help="mesh rim: vertices on the aperture's circle, or the lattice's "
+                        f"staircase (default {DEFAULT_RIM})")
     p.add_argument("--snr", type=number, help=f"awgn noise, {SETTING_LIMITS['snr'].range_text()} "
                    "(default: no noise)")
     p.add_argument("--snr-mode", default="default", choices=["default", "measured"])
@@ -234,7 +237,7 @@ def surface_settings(args: argparse.Namespace) -> Settings:
         grid = args.grid
     else:
         grid = 80
-    return Settings(params=params, grid=grid, snr_db=args.snr, snr_mode=args.snr_mode,
+    return Settings(params=params, grid=grid, rim=args.rim, snr_db=args.snr, snr_mode=args.snr_mode,
                     seed=args.seed, rotate=args.rotate, translate=args.translate,
                     scale=args.scale, input=source)
 
