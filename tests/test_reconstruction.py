@@ -140,8 +140,8 @@ def test_fit_conic_recovers_either_orientation_and_rejects_bad_input():
     assert np.isnan(true.height(np.array([[20.0, 0.0, 0.0]]))[0])  # past its rim
 
 
-#: Test A, 80 dB, 1,257 vertices (rim on the circle): (overall, interior, rim) µm at k = 5, 25, 50, against the
-#: noise-free surface (measured with the dense solver; ARPACK agrees).
+#: Test A, 80 dB, 1,257 vertices (rim on the circle): (overall, interior, rim) µm at
+#: k = 5, 25, 50, against the noise-free surface (measured with the dense solver; ARPACK agrees).
 GOLDEN = {
     ("neumann", "coordinates"): [(628.831, 534.067, 885.416), (139.949, 102.881, 217.513),
                                  (94.558, 64.832, 157.546)],
