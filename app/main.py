@@ -60,6 +60,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-noise", action="store_true")
     p.add_argument("--k", type=int, help="eigenvectors in the reconstruction (default 100)")
     p.add_argument("--session", metavar="FILE", help="open a saved session")
+    p.add_argument("file", nargs="?", metavar="FILE",
+                   help="a surface file to analyse instead of the model (Pentacam export, "
+                        "elevation grid, points, mesh, Zernike wavefront)")
     return p
 
 
@@ -72,6 +75,10 @@ def _initial_state(args: argparse.Namespace):
     from .state import VIEWER_PRESETS, ViewerState
 
     st = replace(ViewerState(), **VIEWER_PRESETS[args.preset])
+    if args.file:  # checked here: a bad file is one line and exit 2
+        from .opening import checked_input
+
+        st = replace(st, input=checked_input(args.file)[0], noise=False)
     values = {}
     for text in args.sets:
         try:

@@ -16,6 +16,8 @@ from lbcore.fields import FIELD_INFO
 from lbcore.limits import SETTING_LIMITS, Limit, check_settings, lattice_vertex_count
 from lbcore.model import PRESET_INFO
 
+from .inputs import SurfaceInput
+
 __all__ = ["ViewerState", "VIEWER_PRESETS", "FIELD_NAMES", "SESSION_FORMAT", "save_session",
            "load_session"]
 
@@ -48,6 +50,7 @@ class ViewerState:
     kmax : eigenpairs computed per geometry.
     k : eigenvectors in the reconstruction (1 … kmax); changing it never re-solves.
     field : scalar field of the spectrum and of view (c): gaussian, mean, thickness.
+    input : a surface file analysed instead of the model (``params`` are then unused).
     """
 
     params: CorneaParams = field(default_factory=lambda: PRESETS["A"])
@@ -62,18 +65,20 @@ class ViewerState:
     kmax: int = 300
     k: int = 100
     field: str = "mean"
+    input: SurfaceInput | None = None
 
     def settings(self) -> Settings:
         """The engine settings of the geometry part."""
         return Settings(params=self.params, grid=self.grid,
                         snr_db=self.snr_db if self.noise else None, seed=self.seed,
                         rotate=self.rotate, translate=self.translate, scale=self.scale,
-                        k=self.kmax, curvature=self.curvature)
+                        k=self.kmax, curvature=self.curvature,
+                        input=None if self.input is None else self.input.spec())
 
     def geometry_key(self) -> tuple:
         """What the surface and curvature depend on (a change reruns from the surface on)."""
         return (self.params, self.grid, self.noise, self.snr_db, self.seed, self.rotate,
-                self.translate, self.scale, self.curvature)
+                self.translate, self.scale, self.curvature, self.input)
 
     def with_params(self, **values: float) -> ViewerState:
         """A copy with some model parameters changed (validated: may raise ``ValueError``)."""
@@ -83,6 +88,7 @@ class ViewerState:
         """A JSON-ready dict."""
         data = asdict(self)
         data["params"] = self.params.as_dict()
+        data["input"] = None if self.input is None else self.input.to_json()
         return data
 
     @classmethod
@@ -115,7 +121,9 @@ class ViewerState:
         values: dict[str, object] = {}
         for key, value in raw.items():
             default = getattr(ViewerState(), key)
-            if key in _TRIPLES:
+            if key == "input":
+                value = None if value is None else SurfaceInput.from_json(value)
+            elif key in _TRIPLES:
                 if not isinstance(value, list) or len(value) != 3:
                     raise ValueError(f"{key} = {_short(value)} must be a list of three numbers")
                 # each a finite number here; the range (relative to the size) in validate()

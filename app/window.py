@@ -43,6 +43,8 @@ from lbcore.spectral import Truncation, dna_distance, shape_dna
 
 from .control_ranges import check_fits
 from .controls import ControlPanel
+from .measured import measured_caption
+from .opening import Opener
 from .spectrum import SpectrumPanel
 from .state import FIELD_NAMES, VIEWER_PRESETS, ViewerState, load_session, save_session
 from .turns import TurnQueue
@@ -236,6 +238,7 @@ class MainWindow(QMainWindow):
         # this long, then the latest is sent (the engine stops superseded work).
         self._debounced_request = qdebounced(self.request, timeout=80, leading=True)
         self._build_menus()
+        self.opener = Opener(self)  # surface files: File → Open surface…, drops, the panel
         self._sync = sync
         self.pending: ViewerState | None = None
         QTimer.singleShot(0, self.request)
@@ -581,6 +584,10 @@ class MainWindow(QMainWindow):
         if self.reference is None or self.eigenbasis is None:
             return
         name = self.shown.field
+        if name not in self.reference:
+            self.spectrum.show_distance(f"shape-DNA distance: the pinned surface has no "
+                                        f"{FIELD_NAMES[name]}")
+            return
         try:
             mine = self._dna(name, coef)
             ref = self.reference[name]
@@ -623,7 +630,8 @@ class MainWindow(QMainWindow):
         """Keep the current surface's shape-DNAs as the reference for distances."""
         if self.eigenbasis is None:
             return
-        self.reference = {name: self._dna(name) for name in FIELD_NAMES}
+        self.reference = {name: self._dna(name) for name in FIELD_NAMES
+                          if name in self._coefficients}
         self._show_distance()
 
     def clear_reference(self) -> None:
@@ -652,13 +660,15 @@ class MainWindow(QMainWindow):
             f"vertex {idx}: ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.4f}) mm   "
             f"K = {self.curvature.gaussian[idx]:.4g} 1/mm²   "
             f"H = {self.curvature.mean[idx]:.4g} 1/mm   "
-            f"t = {self.surface.fields['thickness'][idx]:.4f} mm")
+            + (f"t = {self.surface.fields['thickness'][idx]:.4f} mm"
+               if "thickness" in self.surface.fields else ""))
 
     def apply_preset(self, name: str) -> None:
         """Load one of :data:`VIEWER_PRESETS` (keeps mesh, noise and k settings)."""
         preset = VIEWER_PRESETS[name]
         st = self.shown or self.base
-        self.base = replace(st, **preset)  # parameters, motion and scale
+        self.base = replace(st, input=None, **preset)  # parameters, motion and scale
+        self.opener.sync_mode()
         self.controls.set_state(self.base)
         idx = self.controls.preset.findText(name)
         self.controls.preset.setCurrentIndex(idx)
@@ -691,6 +701,7 @@ class MainWindow(QMainWindow):
         check_fits(state, self.controls)  # a value no control can show: refused, not clamped
         self.base = state
         self.controls.set_state(state)
+        self.opener.session_loaded()
         self._set_preset_box(state, view.get("preset"))
         self.top_action.setChecked(bool(view.get("top_view", False)))
         self.lock_action.setChecked(bool(view.get("lock_ranges", False)))
@@ -761,6 +772,11 @@ class MainWindow(QMainWindow):
         if self.shown is None or self.surface is None:
             return ""
         k = min(self.shown.k, self.eigenbasis.k) if self.eigenbasis is not None else 0
+        if self.shown.input is not None:
+            return measured_caption(self.surface.meta,
+                                    self.shown.snr_db if self.shown.noise else None,
+                                    self.surface.n_vertices, k, self.shown.kmax,
+                                    self.shown.curvature)
         return caption_text(self.shown, self.surface.n_vertices, k)
 
     def export_views(self, path: str | Path, what: str = "all", scale: int = 1,

@@ -180,6 +180,21 @@ def checked_settings(settings: Settings) -> Settings:
     return replace(settings, **check_settings(settings))
 
 
+def _available_fields(surf: Surface, curv: CurvatureEstimate) -> dict[str, np.ndarray]:
+    """Every field of :data:`FIELDS` the surface has, shape (n,) each.
+
+    A measured surface may lack some (a grid file has no thickness, hence no
+    pachymetry either): those are left out rather than failing the analysis.
+    """
+    out: dict[str, np.ndarray] = {}
+    for name in FIELDS:
+        try:
+            out[name] = field_values(surf, curv, name)
+        except ValueError:
+            log.debug("the surface has no %s field", name)
+    return out
+
+
 def build_surface(settings: Settings) -> Surface:
     """The surface (the model, or the file of ``settings.input``) with its noise and motion.
 
@@ -528,7 +543,7 @@ def stages(settings: Settings, *, progressive: bool = False,
     yield Stage("step", f"eigensolve: {k} modes of {surf.n_vertices:,} vertices")
     fields = None
     if project_k is not None:
-        fields = {name: field_values(surf, curv, name) for name in FIELDS}
+        fields = _available_fields(surf, curv)
     for kind, value in _eigenbases(ops, int(k), s, progressive, stop, allocate):
         if kind == "pairs":
             # the top slice may hold a few pairs beyond k: count at most k

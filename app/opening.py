@@ -1,0 +1,360 @@
+"""Opening surface files in the window: *File → Open surface…*, drag and drop, the panel.
+
+:class:`Opener` is the window's file side. It checks a file in the window's process
+(the reader's one-line message for a bad one, with nothing changed), then puts the
+input into the state the engine computes (the engine reads the file itself; its
+reads are cached). If the engine cannot make a surface of it after all (every point
+missing, say), the state before the open comes back and the views keep the last good
+surface. While a file is shown, :class:`~app.measured.MeasuredPanel` replaces the
+model's preset and sliders; *Fit model* and *Edit as model* go back to the model
+with the fitted values.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from pathlib import Path
+
+from PySide6.QtCore import QEvent, QObject, Qt
+from PySide6.QtGui import QAction, QKeySequence
+from PySide6.QtWidgets import QApplication, QFileDialog
+
+from lbcore.io import READERS, read_raw
+from lbcore.resample import FunctionData, GridData, PointData, complete_radius
+from lbcore.surface import Surface
+
+from .controls import PARAM_SLIDERS
+from .inputs import SurfaceInput
+from .measured import MeasuredPanel
+from .state import ViewerState
+
+__all__ = ["Opener", "checked_input", "file_filters", "THICKNESS_FIELDS"]
+
+log = logging.getLogger(__name__)
+
+#: File name patterns of each reader, for the dialog's filters.
+_PATTERNS = {
+    "pentacam": "*.CSV *.csv",
+    "xyz": "*.xyz *.txt *.ply",
+    "mesh": "*.ply *.obj *.stl *.vtk *.vtp *.off",
+    "zernike": "*.zer *.zernike",
+    "grid": "*.csv *.txt *.dat *.asc *.tsv *.xyz",
+}
+
+#: Fields that need the surface's thickness (absent from elevation-only files).
+THICKNESS_FIELDS = ("thickness", "pachymetry")
+
+#: The bump's parameters in :attr:`lbcore.fit.BiconicFit.bump`.
+_BUMP = ("h0", "sigma_x", "sigma_y", "x0", "y0")
+
+
+def file_filters() -> tuple[list[str], dict[str, str]]:
+    """The dialog's filters (all surfaces first, then one per reader) and their formats."""
+    every = sorted({p for pats in _PATTERNS.values() for p in pats.split()})
+    filters = [f"Surface files, format by name ({' '.join(every)})"]
+    formats = {filters[0]: "auto"}
+    for name, reader in READERS.items():
+        text = f"{reader.description} [{name}] ({_PATTERNS.get(name, '*')})"
+        filters.append(text)
+        formats[text] = name
+    filters.append("All files (*)")
+    formats[filters[-1]] = "auto"
+    return filters, formats
+
+
+def checked_input(path: str | Path, format: str = "auto", units: str = "mm"):
+    """A :class:`SurfaceInput` for ``path`` and what its reader returns, checked.
+
+    Returns
+    -------
+    (SurfaceInput, raw)
+        ``raw``: the reader's result (cached by :func:`lbcore.io.read_raw`).
+
+    Raises
+    ------
+    ValueError
+        The reader's one line naming the file.
+    """
+    p = Path(path).expanduser()
+    spec = SurfaceInput(str(p.absolute()), format, units)
+    spec.check_file()
+    raw = read_raw(p, format, units=units)
+    return spec, raw
+
+
+def _has_thickness(raw: object) -> bool:
+    fields = getattr(raw, "fields", {})
+    return "thickness" in fields
+
+
+def _max_aperture(raw: object, surface: Surface) -> tuple[float, bool]:
+    """The largest aperture about the surface's centre (mm), and whether it can change."""
+    meta = surface.meta
+    centre = tuple(meta.get("centre_mm", (0.0, 0.0)))
+    if isinstance(raw, (GridData, PointData)):
+        return complete_radius(raw, centre), True
+    if isinstance(raw, FunctionData):
+        off = float(((centre[0] - raw.centre[0]) ** 2 + (centre[1] - raw.centre[1]) ** 2)
+                    ** 0.5)
+        return raw.radius - off, True
+    return float(meta.get("aperture_mm", 0.0)), False
+
+
+class Opener(QObject):
+    """The window's surface files: menu entry, drops, measured panel and model fit.
+
+    Parameters
+    ----------
+    window : MainWindow
+    """
+
+    def __init__(self, window) -> None:
+        super().__init__(window)
+        self.w = window
+        self.panel = MeasuredPanel()
+        self.panel.hide()
+        self.w.controls.layout().insertWidget(0, self.panel)
+        self.raw = None  # the reader's result for the input shown
+        self.fit = None  # the last fit, of the surface it was made from
+        self._fit_of = None
+        self._good: ViewerState | None = None  # the state before an open still on its way
+        self._model_noise = (self.w.base.noise, self.w.base.snr_db)
+        self.action = QAction("Open &surface…", window)
+        self.action.setShortcut(QKeySequence("Ctrl+Shift+O"))
+        self.action.setToolTip("analyse a surface file: Pentacam export, elevation grid, "
+                               "points, mesh or Zernike wavefront (or drop one on the window)")
+        self.action.triggered.connect(self.open_dialog)
+        file_menu = self.w.menuBar().actions()[0].menu()
+        file_menu.insertAction(file_menu.actions()[0], self.action)
+        window.setAcceptDrops(True)
+        window.installEventFilter(self)
+        self.panel.aperture_changed.connect(self._aperture_changed)
+        self.panel.fit_requested.connect(lambda: self.to_model(pin=True))
+        self.panel.edit_requested.connect(lambda: self.to_model(pin=False))
+        self.w.runner.failed.connect(self._failed)
+        self.w.runner.result.connect(self._result)
+        self.sync_mode()
+
+    # -- modes ------------------------------------------------------------------------
+    @property
+    def measured(self) -> bool:
+        """Whether the window's state is a file's (not the model's)."""
+        return self.w.base.input is not None
+
+    def sync_mode(self) -> None:
+        """Show the measured panel or the model's controls, as the window's state says."""
+        on = self.measured
+        c = self.w.controls
+        if on and self.raw is None:  # a state set from outside (a session, lbviewer FILE)
+            inp = self.w.base.input
+            try:
+                _, self.raw = checked_input(inp.path, inp.format, inp.units)
+            except ValueError as exc:
+                self.say(str(exc))
+        for widget in (c.preset.parentWidget(), c.sliders["rx"].parentWidget(),
+                       c.sliders["h0"].parentWidget()):
+            widget.setVisible(not on)
+        self.panel.setVisible(on)
+        c.noise.parentWidget().setTitle("Extra noise (awgn)" if on else "Noise (awgn)")
+        c.noise.setText("add noise to the measured elevation" if on else "add noise")
+        self._offer_fields(self.raw if on else None)
+        if on:
+            self.w.setWindowTitle(f"lbviewer — {self.w.base.input.name}")
+        else:
+            self.w.setWindowTitle("lbviewer — Laplace–Beltrami shape analysis of the cornea")
+
+    def session_loaded(self) -> None:
+        """The window's state came from a session: show its mode; a failure goes back."""
+        self.raw = None
+        self._previous_raw = None
+        self._good = self.w.shown if self.measured else None
+        if self._good is not None:
+            self._previous_raw = None
+        self.say("")
+        self.sync_mode()
+
+    def _offer_fields(self, raw: object) -> None:
+        """Grey out the spectrum fields a file without thickness cannot give."""
+        box = self.w.controls.field
+        missing = raw is not None and not _has_thickness(raw)
+        model = box.model()
+        for i in range(box.count()):
+            item = model.item(i)
+            if item is not None:
+                item.setEnabled(not (missing and box.itemData(i) in THICKNESS_FIELDS))
+
+    def say(self, text: str) -> None:
+        """An inline message: in the panel, under the controls and in the status bar."""
+        self.panel.say(text)
+        self.w.controls.show_error(text)
+        if text:
+            self.w.statusBar().showMessage(text)
+
+    # -- opening ----------------------------------------------------------------------
+    def open_dialog(self) -> None:
+        """*File → Open surface…*."""
+        filters, formats = file_filters()
+        start = str(Path(self.w.base.input.path).parent) if self.measured else ""
+        path, chosen = QFileDialog.getOpenFileName(self.w, "Open surface", start,
+                                                   ";;".join(filters))
+        if path:
+            self.open_file(path, formats.get(chosen, "auto"))
+
+    def open_file(self, path: str | Path, format: str = "auto", units: str = "mm") -> bool:
+        """Analyse the surface file ``path``; ``False`` (and a message) if it cannot be read.
+
+        A bad file changes nothing: the views keep the last good surface.
+        """
+        try:
+            spec, raw = checked_input(path, format, units)
+        except ValueError as exc:
+            log.info("could not open a surface file: %s", exc)
+            self.say(str(exc))
+            return False
+        try:
+            before = self.w.current_state()
+        except ValueError:
+            before = self.w.base
+        if not self.measured:
+            self._model_noise = (before.noise, before.snr_db)
+        state = replace(before, input=spec, noise=False)
+        if not _has_thickness(raw) and state.field in THICKNESS_FIELDS:
+            state = replace(state, field="mean")
+        if self._good is None:
+            self._good = before
+            self._previous_raw = self.raw
+        self.raw = raw
+        self.say("")
+        self.w.base = state
+        self.w.controls.set_state(state)
+        self.sync_mode()
+        self.panel.set_aperture(5.0, 5.0)
+        self.panel.aperture.setEnabled(False)  # until the surface says how far it goes
+        self.panel.fit_result.setText("")
+        self.w.request()
+        return True
+
+    def _failed(self, text: str) -> None:
+        if self._good is None:
+            return  # not an open: the window shows the message and keeps its surface
+        good, self._good = self._good, None
+        self.raw = self._previous_raw
+        self.w.base = good
+        self.w.controls.set_state(good)
+        self.sync_mode()
+        if good.input is not None and self.w.surface is not None:
+            self._show_surface_facts(self.w.surface)
+        self.say(text)
+
+    def _result(self, kind: str, payload: object) -> None:
+        if kind != "surface" or self.w.pending is None or self.w.pending.input is None:
+            return
+        self._good = None  # the file made a surface: the open has succeeded
+        self._show_surface_facts(payload)
+
+    def _show_surface_facts(self, surface: Surface) -> None:
+        self.panel.show_meta(surface.meta)
+        if self.raw is not None:
+            top, adjustable = _max_aperture(self.raw, surface)
+            self.panel.set_aperture(float(surface.meta.get("aperture_mm", top)), top,
+                                    adjustable)
+
+    def _aperture_changed(self, value: float) -> None:
+        if not self.measured:
+            return
+        self.w.base = replace(self.w.base, input=replace(self.w.base.input, aperture=value))
+        self.w._geometry_changed()
+
+    # -- drops --------------------------------------------------------------------------
+    def eventFilter(self, obj: QObject, event: QEvent) -> bool:  # noqa: N802 - Qt's name
+        """Take files dropped on the window."""
+        if obj is self.w and event.type() in (QEvent.Type.DragEnter, QEvent.Type.DragMove):
+            if _dropped_file(event) is not None:
+                event.acceptProposedAction()
+                return True
+        elif obj is self.w and event.type() == QEvent.Type.Drop:
+            path = _dropped_file(event)
+            if path is not None:
+                event.acceptProposedAction()
+                self.open_file(path)
+                return True
+        return super().eventFilter(obj, event)
+
+    # -- back to the model ------------------------------------------------------------
+    def fitted(self):
+        """The biconic with bump fitted to the measured surface shown (cached per surface).
+
+        Raises
+        ------
+        ValueError
+            If no measured surface is shown.
+        """
+        from lbcore.fit import fit_biconic
+
+        surf = self.w.surface
+        if not self.measured or surf is None or self.w.shown is None \
+                or self.w.shown.input is None:
+            raise ValueError("no measured surface is shown yet")
+        if self._fit_of is not surf:
+            self.w.statusBar().showMessage("fitting Eq. (8) with the bump…")
+            QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
+            try:
+                self.fit = fit_biconic(surf.vertices, bump=True)
+            finally:
+                QApplication.restoreOverrideCursor()
+            self._fit_of = surf
+        return self.fit
+
+    def to_model(self, pin: bool) -> None:
+        """Show the model with the fitted values (*Fit model* pins the surface first)."""
+        try:
+            fit = self.fitted()
+        except ValueError as exc:
+            self.say(str(exc))
+            return
+        values = {"rx": fit.rx, "ry": fit.ry, "qx": fit.qx, "qy": fit.qy,
+                  **{k: fit.bump[k] for k in _BUMP}}
+        outside = []
+        for name, value in list(values.items()):
+            lo, hi = PARAM_SLIDERS[name][2:4]
+            if not lo <= value <= hi:
+                outside.append(f"{name} {value:.4g}")
+                values[name] = min(max(value, lo), hi)
+        aperture = self.w.surface.meta.get("aperture_mm")
+        try:
+            st = self.w.current_state()
+            params = st.params.with_values(**values)
+            if isinstance(aperture, (int, float)) and 1.0 <= aperture <= 10.0:
+                params = params.with_values(aperture=float(aperture))
+            noise, snr = self._model_noise
+            model = replace(st, input=None, params=params, noise=noise, snr_db=snr)
+            model.validate()
+        except ValueError as exc:
+            self.say(f"the fitted model cannot be shown: {exc}")
+            return
+        summary = (f"fit: Rx {fit.rx:.4f} Ry {fit.ry:.4f} mm, Qx {fit.qx:.3f} Qy {fit.qy:.3f}, "
+                   f"axis {fit.axis_deg:.2f}°, RMS {fit.rms * 1e3:.2f} µm")
+        if pin:
+            self.w.pin_reference()
+        self.raw = None
+        self._good = None
+        self.w.base = model
+        self.w.controls.set_state(model)
+        self.sync_mode()
+        self.say(f"the fit's {', '.join(outside)} are outside the sliders' ranges; the "
+                 "nearest values are used" if outside else "")
+        self.w.statusBar().showMessage(summary + (" · the measured surface is pinned"
+                                                  if pin else ""))
+        self.panel.fit_result.setText(summary)
+        self.w.request()
+
+
+def _dropped_file(event) -> str | None:
+    mime = event.mimeData()
+    if mime is None or not mime.hasUrls():
+        return None
+    for url in mime.urls():
+        if url.isLocalFile():
+            return url.toLocalFile()
+    return None
