@@ -19,10 +19,10 @@ from lbcore.limits import Limit
 __all__ = ["SurfaceInput", "APERTURE_LIMIT", "CENTRE_LIMIT"]
 
 #: The aperture radius a session may ask for, mm (the readers check it against the data).
-APERTURE_LIMIT = Limit("aperture", 0.1, 50.0, "mm, radius of the disc analysed")
+APERTURE_LIMIT = Limit("input aperture", 0.1, 50.0, "mm, radius of the disc analysed")
 
 #: Each coordinate of the aperture's centre, mm.
-CENTRE_LIMIT = Limit("centre", -50.0, 50.0, "mm, each coordinate")
+CENTRE_LIMIT = Limit("input centre", -50.0, 50.0, "mm, each coordinate")
 
 _UNITS = ("mm", "um")
 _KEYS = ("path", "format", "units", "aperture", "centre")

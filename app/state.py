@@ -219,10 +219,14 @@ def _check_view(view: object) -> dict:
     """
     if not isinstance(view, dict):
         raise ValueError("'view' must be an object")
-    unknown = sorted(set(view) - {"top_view", "lock_ranges", "camera"})
+    unknown = sorted(set(view) - {"top_view", "lock_ranges", "camera", "preset"})
     if unknown:
         raise ValueError(f"unknown view setting {unknown[0]!r}")
     out: dict = {}
+    if "preset" in view:  # the preset box's name (the window's save_session writes it)
+        if not isinstance(view["preset"], str) or len(view["preset"]) > 100:
+            raise ValueError(f"preset = {_short(view['preset'])} must be a preset's name")
+        out["preset"] = view["preset"]
     for key in ("top_view", "lock_ranges"):
         if key in view:
             if not isinstance(view[key], bool):
