@@ -58,11 +58,6 @@ class SurfaceInput:
         return InputSpec(path=self.path, format=self.format, units=self.units,
                          aperture=self.aperture, centre=self.centre)
 
-    @property
-    def name(self) -> str:
-        """The file's name (not its folder)."""
-        return Path(self.path).name
-
     def to_json(self) -> dict:
         """A JSON-ready dict."""
         return {"path": self.path, "format": self.format, "units": self.units,

@@ -16,6 +16,7 @@ import logging
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 from PySide6.QtCore import QEvent, QObject, Qt
 from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import QApplication, QFileDialog
@@ -159,8 +160,9 @@ class Opener(QObject):
         c.noise.parentWidget().setTitle("Extra noise (awgn)" if on else "Noise (awgn)")
         c.noise.setText("add noise to the measured elevation" if on else "add noise")
         self._offer_fields(self.raw if on else None)
-        if on:
-            self.w.setWindowTitle(f"lbviewer — {self.w.base.input.name}")
+        if on:  # the reader's masked name, never the path (it may hold the patient's)
+            source = getattr(self.raw, "meta", {}).get("source", "a surface file")
+            self.w.setWindowTitle(f"lbviewer — {source}")
         else:
             self.w.setWindowTitle("lbviewer — Laplace–Beltrami shape analysis of the cornea")
 
@@ -301,6 +303,8 @@ class Opener(QObject):
             QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
             try:
                 self.fit = fit_biconic(surf.vertices, bump=True)
+            except (ArithmeticError, np.linalg.LinAlgError, RuntimeError) as exc:
+                raise ValueError(f"the model could not be fitted: {exc}") from None
             finally:
                 QApplication.restoreOverrideCursor()
             self._fit_of = surf
