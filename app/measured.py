@@ -164,7 +164,7 @@ class MeasuredPanel(QGroupBox):
         finally:
             self._quiet = False
         self.aperture.setEnabled(adjustable and top > low)
-        self.limits.setText(f"complete within {maximum:.2f} mm of the centre"
+        self.limits.setText(f"the data are complete within {top:.2f} mm of the centre"
                             if adjustable else "a mesh is analysed as given")
 
     def say(self, text: str) -> None:

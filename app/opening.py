@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import QEvent, QObject, Qt
 from PySide6.QtGui import QAction, QKeySequence
-from PySide6.QtWidgets import QApplication, QFileDialog
+from PySide6.QtWidgets import QApplication, QFileDialog, QLabel
 
 from lbcore.io import READERS, read_raw
 from lbcore.resample import FunctionData, GridData, PointData, complete_radius
@@ -116,6 +116,11 @@ class Opener(QObject):
         self.panel = MeasuredPanel()
         self.panel.hide()
         self.w.controls.layout().insertWidget(0, self.panel)
+        #: Over the model's sliders after *Fit model* / *Edit as model*: what was fitted.
+        self.fit_note = QLabel("")
+        self.fit_note.setWordWrap(True)
+        self.fit_note.hide()
+        self.w.controls.layout().insertWidget(1, self.fit_note)
         self.raw = None  # the reader's result for the input shown
         self.fit = None  # the last fit, of the surface it was made from
         self._fit_of = None
@@ -157,9 +162,17 @@ class Opener(QObject):
                        c.sliders["h0"].parentWidget()):
             widget.setVisible(not on)
         self.panel.setVisible(on)
+        if on:
+            self.fit_note.hide()
         c.noise.parentWidget().setTitle("Extra noise (awgn)" if on else "Noise (awgn)")
         c.noise.setText("add noise to the measured elevation" if on else "add noise")
         self._offer_fields(self.raw if on else None)
+        mesh = on and isinstance(self.raw, Surface)  # analysed as given: no lattice density
+        c.density.setEnabled(not mesh)
+        c.density.setToolTip("a mesh file is analysed as given, at its own vertices" if mesh
+                             else "vertices of the lattice mesh (the paper's three densities)")
+        if mesh:
+            c.grid.setEnabled(False)
         if on:  # the reader's masked name, never the path (it may hold the patient's)
             source = getattr(self.raw, "meta", {}).get("source", "a surface file")
             self.w.setWindowTitle(f"lbviewer — {source}")
@@ -339,6 +352,13 @@ class Opener(QObject):
             return
         summary = (f"fit: Rx {fit.rx:.4f} Ry {fit.ry:.4f} mm, Qx {fit.qx:.3f} Qy {fit.qy:.3f}, "
                    f"axis {fit.axis_deg:.2f}°, RMS {fit.rms * 1e3:.2f} µm")
+        source = self.w.surface.meta.get("source", "the file")
+        self.fit_note.setText(
+            f"Model fitted to {source} (Eq. 8 with the bump, {fit.n_points:,} points): "
+            f"Rx {fit.rx:.4f} Ry {fit.ry:.4f} mm, Qx {fit.qx:.4f} Qy {fit.qy:.4f}, RMS "
+            f"{fit.rms * 1e3:.2f} µm. The model's axes stay x and y (fitted axis "
+            f"{_deg(fit.axis_deg)}°, tilts {_deg(fit.tilt_x_deg)}°, {_deg(fit.tilt_y_deg)}°)."
+            + (" The measured surface is pinned." if pin else ""))
         if pin:
             self.w.pin_reference()
         self.raw = None
@@ -351,7 +371,13 @@ class Opener(QObject):
         self.w.statusBar().showMessage(summary + (" · the measured surface is pinned"
                                                   if pin else ""))
         self.panel.fit_result.setText(summary)
+        self.fit_note.show()
         self.w.request()
+
+
+def _deg(angle: float) -> str:
+    """An angle to two decimals, without a sign on zero."""
+    return f"{round(float(angle), 2) + 0.0:.2f}"
 
 
 def _dropped_file(event) -> str | None:

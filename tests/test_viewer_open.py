@@ -131,6 +131,7 @@ def test_open_a_mesh_analyses_it_as_given(window, qtbot):
     assert len(shown_points(window.views[0])) == 2_821
     assert len(shown_points(window.views[3])) == 2_821
     assert not window.opener.panel.aperture.isEnabled()
+    assert not window.controls.density.isEnabled()  # a mesh is analysed at its own vertices
 
 
 def test_bad_files_say_so_inline_and_keep_the_last_surface(window, qtbot, tmp_path):
@@ -255,6 +256,8 @@ def test_fit_model_puts_the_fit_into_the_sliders_and_pins_the_surface(window, qt
     assert window.shown.params.aperture == pytest.approx(measured.meta["aperture_mm"])
     # the measured surface is the reference: the model (test A, the export's source) is close
     assert window.reference is not None
+    note = window.opener.fit_note
+    assert note.isVisible() and "EXAMPLE_OD_ELE.CSV" in note.text() and "pinned" in note.text()
     assert "distance to the pinned surface" in window.spectrum.distance.text()
 
 
