@@ -167,6 +167,7 @@ class MainWindow(QMainWindow):
         self.engine_solves = 0  # eigensolves the engine reports it has started
         self.stale = False  # the controls show an invalid combination
         self._readout: int | None = None  # the vertex of the mouse readout
+        self._reconstruction_k = 0  # the modes of what view (d) shows
         self._gc_frozen = False
         self._coarse: tuple[np.ndarray, np.ndarray] | None = None
         self._coarse_key: tuple[int, int] | None = None  # (grid, vertices) of _coarse
@@ -549,6 +550,7 @@ class MainWindow(QMainWindow):
         if self._truncation is None:
             self._truncation = Truncation(self.eigenbasis.vectors, self._coords)
         rec = self._truncation(k)
+        self._reconstruction_k = k
         dist = np.linalg.norm(rec - self.surface.vertices, axis=1) * 1000.0
         view = self.views[3]
         partial = (f" (of {self.shown.k}: first modes, the rest follow)"
@@ -758,8 +760,7 @@ class MainWindow(QMainWindow):
         """What the views show, in one line (an exported picture's caption)."""
         if self.shown is None or self.surface is None:
             return ""
-        k = min(self.shown.k, self.eigenbasis.k) if self.eigenbasis is not None else 0
-        return caption_text(self.shown, self.surface.n_vertices, k)
+        return caption_text(self.shown, self.surface.n_vertices, self._reconstruction_k)
 
     def export_views(self, path: str | Path, what: str = "all", scale: int = 1,
                      transparent: bool = False, caption: bool = False) -> Path:
@@ -856,14 +857,15 @@ def _save_png(img: np.ndarray, path: str | Path) -> Path:
 
 def _with_caption(img: np.ndarray, lines: list[str], scale: int = 1) -> np.ndarray:
     """``img`` with a white strip below it holding ``lines`` of text, shape (h + s, w, c)."""
+    from matplotlib import font_manager
     from PIL import ImageDraw, ImageFont
 
     size = 14 * scale
-    try:
-        font = ImageFont.load_default(size=size)
-    except TypeError:  # Pillow < 10.1: one bitmap size
-        font = ImageFont.load_default()
+    # matplotlib's own DejaVu Sans: found everywhere, with σ, ×, µ and ² (Pillow's
+    # default font has none of them).
+    font = ImageFont.truetype(font_manager.findfont("DejaVu Sans"), size)
     pad = 6 * scale
+    lines = [part for line in lines for part in _wrap(line, font, img.shape[1] - 2 * pad)]
     strip_h = pad * 2 + len(lines) * (size + 4 * scale)
     mode = "RGBA" if img.shape[2] == 4 else "RGB"
     page = Image.new(mode, (img.shape[1], img.shape[0] + strip_h),
@@ -874,3 +876,16 @@ def _with_caption(img: np.ndarray, lines: list[str], scale: int = 1) -> np.ndarr
         draw.text((pad, img.shape[0] + pad + i * (size + 4 * scale)), line, fill=(0, 0, 0),
                   font=font)
     return np.asarray(page)
+
+
+def _wrap(line: str, font, width: float) -> list[str]:
+    """``line`` broken at spaces into pieces no wider than ``width`` pixels in ``font``."""
+    out, current = [], ""
+    for word in line.split(" "):
+        trial = f"{current} {word}" if current else word
+        if current and font.getlength(trial) > width:
+            out.append(current)
+            current = word
+        else:
+            current = trial
+    return [*out, current]

@@ -687,6 +687,10 @@ def test_export_offers_a_caption_and_says_where_it_went(window, tmp_path):
     caption = window.caption()
     assert "1,793 vertices" in caption and "SNR 90 dB" in caption and "k = 20 of 60" in caption
     assert window.statusBar().currentMessage() == f"exported {out}"
+    # one view: the caption wraps to its width instead of running off it
+    one = picture_ok(Image.open(window.export_views(tmp_path / "o.png", "active", caption=True)))
+    alone = np.asarray(Image.open(window.export_views(tmp_path / "a.png", "active")))
+    assert one.shape[1] == alone.shape[1] and one.shape[0] > alone.shape[0] + 60
 
 
 def test_the_window_has_its_icon(window):
