@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
+import threading
 from collections.abc import Iterator
 
 from PySide6.QtCore import QObject, Signal
@@ -31,9 +32,17 @@ __all__ = ["Runner"]
 log = logging.getLogger(__name__)
 
 
-def _listen(conn) -> Iterator[tuple[str, int, object]]:
-    """Yield whatever the engine process sends; ``("exit", 0, None)`` when it is gone."""
-    yield from receive_items(conn)
+def _listen(conn, ended: threading.Event) -> Iterator[tuple[str, int, object]]:
+    """Yield whatever the engine process sends; ``("exit", 0, None)`` when it is gone.
+
+    ``ended`` is set when the listener stops reading: only then may the pipe be
+    closed (closed while a read waits, its file number could be reused by the next
+    engine's pipe, and this listener would read that engine's messages).
+    """
+    try:
+        yield from receive_items(conn)
+    finally:
+        ended.set()
 
 
 class Runner(QObject):
@@ -59,6 +68,7 @@ class Runner(QObject):
         self._conn = None
         self._process = None
         self._listener = None
+        self._listener_ended = threading.Event()
 
     @property
     def busy(self) -> bool:
@@ -73,7 +83,8 @@ class Runner(QObject):
         self._process.start()
         there.close()
         self._conn = here
-        listener = thread_worker(_listen, start_thread=False)(here)
+        self._listener_ended = threading.Event()
+        listener = thread_worker(_listen, start_thread=False)(here, self._listener_ended)
         listener.yielded.connect(self._deliver)
         self._listener = listener
         listener.start()
@@ -104,6 +115,9 @@ class Runner(QObject):
             self._process.terminate()
             self._process.join(2)
         self._process = None
+        # The engine is gone, so the listener reads the pipe's end: close it after that.
+        if not self._listener_ended.wait(5):
+            log.warning("the engine's listener did not stop")
         self._conn.close()
         if self._listener is not None:
             self._listener.quit()
@@ -115,6 +129,7 @@ class Runner(QObject):
             if self._process is not None:  # not asked to stop: it crashed
                 log.error("the engine process stopped (exit code %s)", self._process.exitcode)
                 self._process = None
+                self._conn.close()  # its listener has stopped: this was its last item
                 self.finished_generation = self.generation
                 self.failed.emit("the engine process stopped unexpectedly; "
                                  "it restarts with the next change")

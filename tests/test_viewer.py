@@ -247,6 +247,9 @@ def test_closing_while_computing_is_clean(qtbot):
     # the engine process is gone, not left running or as a zombie ...
     assert not engine.is_running() or engine.status() == psutil.STATUS_ZOMBIE
     assert engine.pid not in [c.pid for c in psutil.Process().children(recursive=True)]
+    # ... its listener has stopped reading before the pipe was closed (a pipe closed
+    # under a waiting read let the listener read the next window's engine) ...
+    assert w.runner._listener_ended.is_set()
     # ... and the window maps none of its shared memory any more
     gc.collect()
     assert _shared_mappings() == 0
