@@ -4,11 +4,10 @@ Why a process and not a thread: ARPACK, LAPACK's ``eigh`` and scipy's sparse
 products hold Python's GIL for seconds at a time, which would freeze the window.
 The engine process (:func:`app.engine.serve`) is started once and kept; the GUI
 sends it frozen jobs (a generation number and a :class:`~app.state.ViewerState`)
-over a pipe, and a listener thread (superqt's ``thread_worker``, blocked on the
-pipe with the GIL released) forwards each stage's result to the GUI thread
-through Qt signals. Between stages the engine looks for a newer job and, if
-there is one, abandons the old; the GUI also drops any result whose generation
-is not the latest.
+over a pipe, and a listener thread (blocked on the pipe with the GIL released)
+forwards each stage's result to the GUI thread through a queued Qt signal.
+Between stages the engine looks for a newer job and, if there is one, abandons
+the old; the GUI also drops any result whose generation is not the latest.
 
 ``sync=True`` runs the same pipeline on the calling thread, for tests.
 """
@@ -20,8 +19,7 @@ import multiprocessing as mp
 import threading
 from collections.abc import Iterator
 
-from PySide6.QtCore import QObject, Signal
-from superqt.utils import thread_worker
+from PySide6.QtCore import QObject, Qt, Signal
 
 from .engine import Job, pipeline, serve
 from .state import ViewerState
@@ -58,6 +56,7 @@ class Runner(QObject):
     stage = Signal(str)
     result = Signal(str, object)
     failed = Signal(str)
+    _received = Signal(object)  # listener thread -> GUI thread (queued): one item
 
     def __init__(self, sync: bool = False, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -67,8 +66,9 @@ class Runner(QObject):
         self.dropped = 0
         self._conn = None
         self._process = None
-        self._listener = None
+        self._listener: threading.Thread | None = None
         self._listener_ended = threading.Event()
+        self._received.connect(self._deliver, Qt.ConnectionType.QueuedConnection)
 
     @property
     def busy(self) -> bool:
@@ -83,11 +83,17 @@ class Runner(QObject):
         self._process.start()
         there.close()
         self._conn = here
-        self._listener_ended = threading.Event()
-        listener = thread_worker(_listen, start_thread=False)(here, self._listener_ended)
-        listener.yielded.connect(self._deliver)
-        self._listener = listener
-        listener.start()
+        self._listener_ended = ended = threading.Event()
+
+        def forward() -> None:
+            for item in _listen(here, ended):
+                self._received.emit(item)
+
+        # A thread of its own, not one of Qt's global pool (as many threads as cores:
+        # two listeners that never return would leave none for the next window).
+        self._listener = threading.Thread(target=forward, name="lbviewer-listener",
+                                          daemon=True)
+        self._listener.start()
 
     def submit(self, state: ViewerState) -> int:
         """Start computing ``state``; returns its generation."""
@@ -119,8 +125,6 @@ class Runner(QObject):
         if not self._listener_ended.wait(5):
             log.warning("the engine's listener did not stop")
         self._conn.close()
-        if self._listener is not None:
-            self._listener.quit()
         self.finished_generation = self.generation
 
     def _deliver(self, item: tuple[str, int, object]) -> None:

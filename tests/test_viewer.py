@@ -135,7 +135,7 @@ def test_superseded_results_are_never_shown(window, qtbot):
         if item[0] == "surface" and item[1] == first:
             old_surface.set()
 
-    r._listener.yielded.connect(spy, Qt.ConnectionType.DirectConnection)
+    r._received.connect(spy, Qt.ConnectionType.DirectConnection)
     shown = []
     r.result.connect(lambda kind, p: shown.append(p.params.h0) if kind == "surface" else None)
     with signals_blocked(slider):
