@@ -87,7 +87,11 @@ class Runner(QObject):
 
         def forward() -> None:
             for item in _listen(here, ended):
-                self._received.emit(item)
+                try:
+                    self._received.emit(item)
+                except RuntimeError:  # the window and its runner are gone
+                    log.debug("an item for a closed window: %s", item[0])
+                    return
 
         # A thread of its own, not one of Qt's global pool (as many threads as cores:
         # two listeners that never return would leave none for the next window).
