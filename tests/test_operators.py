@@ -88,7 +88,7 @@ def test_k_out_of_range(ops_a):
     "block",
     pytest.param("slice", marks=pytest.mark.skipif(not mkl.available(), reason="no MKL")),
 ])
-@pytest.mark.parametrize("grid, k", [(24, 60), (40, 150)])
+@pytest.mark.parametrize("grid, k", [(24, 60), pytest.param(40, 150, marks=pytest.mark.slow)])
 def test_fast_solvers_agree_with_arpack(grid, k, solver):
     s = model_surface(PRESETS["A"], grid, 90.0, seed=1)
     ops = assemble(s.vertices, s.faces)
@@ -101,6 +101,7 @@ def test_fast_solvers_agree_with_arpack(grid, k, solver):
     assert fast.max_residual <= 1e-6
 
 
+@pytest.mark.slow
 def test_block_lanczos_finds_every_member_of_degenerate_pairs():
     # The flat disk: modes cos(mθ), sin(mθ) come in (nearly) equal pairs.
     xy, faces = disk_mesh(30, 5.0)
