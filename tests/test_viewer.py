@@ -146,7 +146,7 @@ def test_superseded_results_are_never_shown(window, qtbot):
         if item[0] == "surface" and item[1] == first:
             old_surface.set()
 
-    r._listener.yielded.connect(spy, Qt.ConnectionType.DirectConnection)
+    r._received.connect(spy, Qt.ConnectionType.DirectConnection)
     shown = []
     r.result.connect(lambda kind, p: shown.append(p.params.h0) if kind == "surface" else None)
     with signals_blocked(slider):
@@ -258,6 +258,9 @@ def test_closing_while_computing_is_clean(qtbot):
     # the engine process is gone, not left running or as a zombie ...
     assert not engine.is_running() or engine.status() == psutil.STATUS_ZOMBIE
     assert engine.pid not in [c.pid for c in psutil.Process().children(recursive=True)]
+    # ... its listener has stopped reading before the pipe was closed (a pipe closed
+    # under a waiting read let the listener read the next window's engine) ...
+    assert w.runner._listener_ended.is_set()
     # ... and the window maps none of its shared memory any more
     gc.collect()
     assert _shared_mappings() == 0
@@ -725,6 +728,10 @@ def test_export_offers_a_caption_and_says_where_it_went(window, tmp_path):
     caption = window.caption()
     assert "1,793 vertices" in caption and "SNR 90 dB" in caption and "k = 20 of 60" in caption
     assert window.statusBar().currentMessage() == f"exported {out}"
+    # one view: the caption wraps to its width instead of running off it
+    one = picture_ok(Image.open(window.export_views(tmp_path / "o.png", "active", caption=True)))
+    alone = np.asarray(Image.open(window.export_views(tmp_path / "a.png", "active")))
+    assert one.shape[1] == alone.shape[1] and one.shape[0] > alone.shape[0] + 60
 
 
 def test_the_window_has_its_icon(window):
