@@ -93,15 +93,15 @@ print(json.dumps(t))
 """
 
 
-def growth(grids: list[int], k: int) -> None:
+def growth(grids: list[int], k: int, thread_counts: tuple[int, ...]) -> None:
     results = {}
-    for threads in (1, local_workers()):
+    for threads in thread_counts:
         for g in grids:
             out = subprocess.run([sys.executable, "-c", _STAGE_SCRIPT, str(g), str(k),
                                   str(threads)], capture_output=True, text=True, check=True)
             results[(threads, g)] = json.loads(out.stdout.strip().splitlines()[-1])
     stages = ("mesh", "curvature", "operators", "eigensolve", "total")
-    for threads in (1, local_workers()):
+    for threads in thread_counts:
         print(f"\n{threads} thread(s), k = {k}\n")
         print("| vertices | " + " | ".join(stages) + " | peak memory |")
         print("| ---: |" + " ---: |" * (len(stages) + 1))
@@ -154,6 +154,8 @@ def main() -> None:
     b = sub.add_parser("growth")
     b.add_argument("--grids", default="40,80,120,240")
     b.add_argument("--k", type=int, default=300)
+    b.add_argument("--threads", default=f"1,{local_workers()}",
+                   help="thread counts to time, comma-separated")
     c = sub.add_parser("browse")
     c.add_argument("--surfaces", type=int, default=10_000)
     args = p.parse_args()
@@ -161,7 +163,8 @@ def main() -> None:
         with threadpool_limits(1):
             throughput(args.surfaces)
     elif args.what == "growth":
-        growth([int(g) for g in args.grids.split(",")], args.k)
+        growth([int(g) for g in args.grids.split(",")], args.k,
+               tuple(int(t) for t in args.threads.split(",")))
     else:
         browse(args.surfaces)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -25,7 +25,7 @@ def test_first_modes_arrive_before_the_full_basis():
     for partial in bases[:-1]:  # each partial basis is the start of the full one
         np.testing.assert_allclose(partial.values, bases[-1].values[:partial.k], rtol=1e-9)
         assert partial.max_residual <= 1e-6
-    assert [kind for kind, _ in items if kind not in ("stage", "eigen")] == [
+    assert [kind for kind, _ in items if kind not in ("stage", "eigen", "progress")] == [
         "surface", "curvature", "done"]
     # the engine projects each basis for the window: coordinates, fields, and the
     # reconstruction at the state's k
