@@ -116,8 +116,9 @@ def growth(grids: list[int], k: int, thread_counts: tuple[int, ...]) -> None:
             exps.append(np.polyfit(np.log(n), np.log(t), 1)[0])
         print("| growth exponent | " + " | ".join(f"{e:.2f}" for e in exps) + " | |")
         if 120 in grids and 240 in grids:
-            ratio = results[(threads, 240)]["total"] / results[(threads, 120)]["total"]
-            print(f"\n180,961 vs 45,225 vertices: {ratio:.2f}× the time")
+            big, mid = results[(threads, 240)], results[(threads, 120)]
+            print(f"\n{big['n']:,} vs {mid['n']:,} vertices: {big['total'] / mid['total']:.2f}× "
+                  "the time")
 
 
 def browse(n: int) -> None:
