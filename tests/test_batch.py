@@ -208,6 +208,7 @@ def test_separate_scheduler_and_worker_give_the_same_table_and_a_killed_worker_c
                 p.kill()
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
     s = tmp_path / "s.toml"
     s.write_text("[sweep]\n[sweep.params]\nh0 = [0.1]\n[sweep.settings]\ngrid = 6\nk = 5\n")
