@@ -256,3 +256,28 @@ def test_cohort_command_separates_cones_and_writes_its_report(tmp_path, capsys):
     assert [p.rsplit(".", 1)[-1] for p in paths] == ["csv", "npz", "csv", "png"]
     with np.load(paths[1]) as d:
         assert d["distances"].shape == (16, 16) and d["mds"].shape == (16, 2)
+
+
+@pytest.mark.slow
+def test_a_full_disk_stops_the_run_and_keeps_what_is_done(tmp_path, monkeypatch):
+    from lbcore.atomic import OutputError
+
+    tasks = sweep_tasks(n=4, grid=10, k=10)
+    folder = BatchFolder(tmp_path / "b")
+    real = BatchFolder.write_result
+    calls = []
+
+    def full_after_two(self, key, arrays):
+        calls.append(key)
+        if len(calls) > 2:
+            raise OutputError(f"cannot write {self.result_path(key)}: No space left on device")
+        return real(self, key, arrays)
+
+    monkeypatch.setattr(BatchFolder, "write_result", full_after_two)
+    with pytest.raises(ValueError, match="No space left on device; the 2 surfaces written so "
+                                         "far are kept"):
+        run_batch(tasks, folder, workers=1)
+    assert len(folder.done_rows()) == 2 and not list((folder.path / "results").glob(".*part"))
+    monkeypatch.setattr(BatchFolder, "write_result", real)
+    s = run_batch(tasks, folder, workers=1, resume=True)
+    assert (s.done, s.skipped, s.failed) == (2, 2, 0)

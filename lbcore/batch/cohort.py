@@ -41,10 +41,10 @@ from typing import Any
 import numpy as np
 
 from ..analysis import Settings
+from ..atomic import atomic_write
 from ..model import PRESETS
 from .distances import distance_matrix, load_dna
-from .files import atomic_write, write_json
-from .table import BatchFolder, read_table
+from .table import BatchFolder, read_table, write_json
 from .tasks import Task
 
 __all__ = ["CohortSpec", "cohort_tasks", "evaluate_cohort", "roc_auc", "knn_scores"]
@@ -315,7 +315,7 @@ def _plot_roc(path: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]],
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     plt.close(fig)
-    atomic_write(path, lambda f: f.write(buf.getvalue()))
+    atomic_write(path, lambda f: f.write(buf.getvalue()), (".png",))
 
 
 def report_markdown(report: dict[str, Any]) -> str:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import atomic_write
+from ..atomic import atomic_write
 from .table import BatchFolder, read_table
 
 __all__ = ["load_dna", "distance_matrix", "classical_mds", "nearest", "batch_distances"]
@@ -164,7 +164,7 @@ def _plot(path: Path, coords: np.ndarray, rows: list[dict[str, str]], colour: st
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     plt.close(fig)
-    atomic_write(path, lambda f: f.write(buf.getvalue()))
+    atomic_write(path, lambda f: f.write(buf.getvalue()), (".png",))
 
 
 def batch_distances(folder: str | Path, field: str = "gaussian", n: int | None = None,
@@ -211,10 +211,11 @@ def batch_distances(folder: str | Path, field: str = "gaussian", n: int | None =
     paths = [base.with_suffix(".csv"), base.with_suffix(".npz"),
              base.with_name(base.name + "_neighbours.csv"), base.with_suffix(".png")]
     try:
-        atomic_write(paths[0], lambda f: f.write(out.getvalue().encode()))
+        atomic_write(paths[0], lambda f: f.write(out.getvalue().encode()), (".csv",))
         atomic_write(paths[1], lambda f: np.savez(f, distances=d, dna=dna, mds=coords,
-                                                  keys=np.array(keys), inputs=np.array(inputs)))
-        atomic_write(paths[2], lambda f: f.write(nb.getvalue().encode()))
+                                                  keys=np.array(keys), inputs=np.array(inputs)),
+                     (".npz",))
+        atomic_write(paths[2], lambda f: f.write(nb.getvalue().encode()), (".csv",))
         _plot(paths[3], coords, rows, colour,
               f"{field} shape-DNA, n = {dna.shape[1]}, {len(rows)} surfaces")
     except OSError as exc:

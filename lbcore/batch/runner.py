@@ -265,13 +265,12 @@ def run_batch(
                     if now - last_table > TABLE_REFRESH_S:
                         folder.write_table(rows.values())
                         last_table = now
-                except OSError as exc:
+                except (OSError, ValueError) as exc:  # OutputError: a full disk, say
                     for f in futures:
                         f.cancel()
                     raise ValueError(
-                        f"cannot write into {folder.path}: {exc.strerror or exc}; the "
-                        f"{len(rows)} surfaces written so far are kept (--resume continues)"
-                    ) from None
+                        f"{exc}; the {len(rows)} surfaces written so far are kept "
+                        "(--resume continues)") from None
                 finished += 1
                 failed += 0 if outcome.ok else 1
                 bar.update(outcome.ok)

@@ -20,14 +20,20 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from .files import atomic_write, write_json
+from ..atomic import atomic_write, atomic_write_text
 
-__all__ = ["BatchFolder", "read_table", "VOLATILE_PREFIXES"]
+__all__ = ["BatchFolder", "read_table", "write_json", "VOLATILE_PREFIXES"]
 
 #: Columns whose values depend on the machine and the moment, not on the inputs.
 VOLATILE_PREFIXES = ("time_", "worker_")
 
 _FIRST = ("input", "key", "status", "error")
+
+
+def write_json(path: str | Path, document: Any) -> None:
+    """Write a JSON document whole or not at all (strict JSON: a NaN raises ``ValueError``)."""
+    text = json.dumps(document, indent=1, allow_nan=False, sort_keys=True) + "\n"
+    atomic_write_text(path, text, (".json",))
 
 
 def _cell(value: Any) -> str:
@@ -117,7 +123,7 @@ class BatchFolder:
         """Write one surface's arrays to its ``.npz`` (atomically)."""
         import numpy as np
 
-        atomic_write(self.result_path(key), lambda f: np.savez(f, **arrays))
+        atomic_write(self.result_path(key), lambda f: np.savez(f, **arrays), (".npz",))
 
     def write_table(self, rows: Iterable[dict[str, Any]]) -> None:
         """Rebuild ``results.csv`` from rows, in key order (atomically)."""
@@ -135,7 +141,7 @@ class BatchFolder:
         for row in ordered:
             writer.writerow([_cell(row.get(c)) for c in columns + late])
         data = out.getvalue().encode()
-        atomic_write(self.table_path, lambda f: f.write(data))
+        atomic_write(self.table_path, lambda f: f.write(data), (".csv",))
 
     def write_manifest(self, manifest: dict[str, Any]) -> None:
         """Write ``manifest.json`` (atomically)."""
