@@ -1,9 +1,11 @@
 """Fuzz the engine's entry points with generated bad input; report how each case ended.
 
-Four families, mixed: ``cli`` (argument lists for ``lbcore analyze`` / ``distance`` /
+Five families, mixed: ``cli`` (argument lists for ``lbcore analyze`` / ``distance`` /
 ``figure``), ``api`` (:func:`lbcore.analysis.analyze` on random :class:`Settings`),
-``session`` (generated session documents for :func:`app.state.load_session`) and
-``npz`` (mutations of a valid ``.npz`` for :func:`lbcore.analysis.load_npz`).
+``session`` (generated session documents for :func:`app.state.load_session`), ``npz``
+(mutations of a valid ``.npz`` for :func:`lbcore.analysis.load_npz`) and ``surface``
+(mutations of the shipped sample surfaces — Pentacam, grid, points, PLY mesh, Zernike —
+analysed through ``Settings(input=...)``).
 
 Cases run in worker processes, a batch each; a worker reports each case before it
 starts, so that a crash (a signal) or a hang (no word within ``--timeout`` s) is
@@ -215,20 +217,63 @@ def _npz_case(rng: random.Random, good: bytes) -> bytes:
     return buf.getvalue()
 
 
+SAMPLES = ROOT / "resources" / "samples"
+#: The sample surfaces the ``surface`` family mutates: (file, name it is written under).
+SURFACE_SAMPLES = (("elevation_grid.csv", "case.csv"), ("points.xyz", "case.xyz"),
+                   ("mesh.ply", "case.ply"), ("wavefront.zer", "case.zer"),
+                   ("pentacam/EXAMPLE_OD_ELE.CSV", "CASE_OD_ELE.CSV"))
+_SURFACE_TOKENS = [b"nan", b"1e308", b"-1e308", b"-1", b"", b"x", b";", b",", b"\t", b"\n",
+                   b"0", b"-1000", b"1,5", b"\xff\xfe", b"999999999"]
+
+
+def _surface_case(rng: random.Random) -> tuple[str, bytes]:
+    """A sample surface file, mutated: (file name, bytes)."""
+    source, name = rng.choice(SURFACE_SAMPLES)
+    data = bytearray((SAMPLES / source).read_bytes())
+    for _ in range(rng.randint(1, 4)):
+        r = rng.random()
+        if not data:
+            break
+        if r < 0.2:  # truncated
+            data = data[: rng.randrange(len(data))]
+        elif r < 0.45:  # a token replaced by a nasty one
+            at = rng.randrange(max(1, len(data)))
+            end = at + rng.randint(1, 12)
+            data[at:end] = rng.choice(_SURFACE_TOKENS)
+        elif r < 0.6:  # a line dropped or doubled
+            lines = bytes(data).split(b"\n")
+            i = rng.randrange(len(lines))
+            lines[i:i + 1] = [] if rng.random() < 0.5 else [lines[i], lines[i]]
+            data = bytearray(b"\n".join(lines))
+        elif r < 0.7:  # separators swapped
+            a, b = rng.sample([b";", b",", b"\t", b" "], 2)
+            data = bytearray(bytes(data).replace(a, b))
+        elif r < 0.8:  # random bytes
+            at = rng.randrange(max(1, len(data)))
+            data[at:at + 8] = bytes(rng.randrange(256) for _ in range(8))
+        elif r < 0.9:  # every number scaled
+            data = bytearray(bytes(data).replace(b"0.", b"9e3"))
+        else:  # empty
+            data = bytearray()
+    return name, bytes(data)
+
+
 def make_cases(n: int, seed: int, tmp: str, good_npz: bytes) -> list[tuple[str, object]]:
-    """``n`` cases, about 40 % CLI, 25 % API, 20 % sessions, 15 % .npz."""
+    """``n`` cases, about 35 % CLI, 20 % API, 15 % sessions, 15 % .npz, 15 % surfaces."""
     rng = random.Random(seed)
     out: list[tuple[str, object]] = []
     for _ in range(n):
         r = rng.random()
-        if r < 0.4:
+        if r < 0.35:
             out.append(("cli", _cli_case(rng, tmp)))
-        elif r < 0.65:
+        elif r < 0.55:
             out.append(("api", _api_case(rng)))
-        elif r < 0.85:
+        elif r < 0.7:
             out.append(("session", _session_case(rng)))
-        else:
+        elif r < 0.85:
             out.append(("npz", _npz_case(rng, good_npz)))
+        else:
+            out.append(("surface", _surface_case(rng)))
     return out
 
 
@@ -307,6 +352,26 @@ def _run_npz(data: bytes, tmp: str) -> tuple[str, str]:
     return "ok", ""
 
 
+def _run_surface(case: tuple[str, bytes], tmp: str) -> tuple[str, str]:
+    import numpy as np
+
+    from lbcore.analysis import InputSpec, Settings, analyze
+
+    name, data = case
+    folder = tempfile.mkdtemp(dir=tmp)
+    path = os.path.join(folder, name)
+    with open(path, "wb") as fh:
+        fh.write(data)
+    try:
+        a = analyze(Settings(input=InputSpec(path=path), grid=8, k=5))
+    except ValueError as exc:
+        text = str(exc)
+        return ("refused", text) if text and "\n" not in text else ("traceback", text)
+    if not np.all(np.isfinite(a.eigenbasis.values)):
+        return "traceback", "non-finite eigenvalues"
+    return "ok", ""
+
+
 def _worker(conn, cases: list[tuple[int, str, object]], tmp: str) -> None:
     import logging
     import warnings
@@ -322,6 +387,8 @@ def _worker(conn, cases: list[tuple[int, str, object]], tmp: str) -> None:
                 outcome = _run_api(case)
             elif family == "session":
                 outcome = _run_session(case, tmp)
+            elif family == "surface":
+                outcome = _run_surface(case, tmp)
             else:
                 outcome = _run_npz(case, tmp)
         except Exception:  # noqa: BLE001 - the very thing being counted
@@ -419,7 +486,7 @@ def main() -> int:
     print(f"{report['cases']} cases in {report['seconds']:.0f} s (seed {args.seed})")
     print(f"{'family':<8} " + " ".join(f"{o:>9}" for o in outcomes))
     total = Counter()
-    for family in ("cli", "api", "session", "npz"):
+    for family in ("cli", "api", "session", "npz", "surface"):
         c = report["counts"].get(family, Counter())
         total += c
         print(f"{family:<8} " + " ".join(f"{c[o]:>9}" for o in outcomes))
