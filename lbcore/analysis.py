@@ -102,10 +102,26 @@ class InputSpec:
     missing: tuple[float, ...] = ()
 
     def read(self, grid: int) -> Surface:
-        """The surface, resampled on a lattice of ``grid`` steps across the radius."""
-        return read_surface(self.path, self.format, units=self.units,
+        """The surface, resampled on a lattice of ``grid`` steps across the radius.
+
+        Raises
+        ------
+        ValueError
+            For a file that cannot be read, or coordinates beyond 1000 × the surface's
+            radius from its centre (the model's own limit for the piston: past it the
+            coordinates lose the digits the curvature needs).
+        """
+        surf = read_surface(self.path, self.format, units=self.units,
                             missing=self.missing or None, aperture=self.aperture,
                             centre=self.centre, grid=grid)
+        xy = surf.vertices[:, :2]
+        size = float(np.hypot(*(xy - xy.mean(axis=0)).T).max()) or 1.0
+        worst = float(np.abs(surf.vertices - surf.vertices.mean(axis=0)).max())
+        if not np.isfinite(worst) or worst > 1000.0 * size:
+            raise ValueError(f"{self.path}: coordinates {worst:.4g} mm from the surface's "
+                             f"centre are outside the allowed range ±{1000 * size:.4g} mm "
+                             "(1000 × its radius)")
+        return surf
 
 
 @dataclass(frozen=True)

@@ -25,3 +25,24 @@ def test_generated_inputs_end_in_a_result_or_one_line():
     ok, refused, traceback, crash, hang = (int(v) for v in rows[0][1:6])
     assert ok + refused == int(cases) and traceback == crash == hang == 0
     assert ok > 0 and refused > 0  # both kinds of ending were exercised
+
+
+def test_a_grid_with_an_absurd_spike_is_refused_in_one_line(tmp_path):
+    # found by the fuzzer: one elevation of 1.5e7 mm in a 0.1 mm grid made the jet fits
+    # divide by zero inside the compiled kernel
+    import numpy as np
+    import pytest
+
+    from lbcore.analysis import InputSpec, Settings, analyze
+
+    x = np.round(np.arange(-5.5, 5.51, 0.1), 1)
+    z = 0.01 * (x[None, :] ** 2 + x[:, None] ** 2)
+    z[60, 60] = 1.5e7
+    lines = [",".join(["", *map(str, x)])]
+    lines += [",".join([str(y), *(repr(float(v)) for v in row)])
+              for y, row in zip(x[::-1], z, strict=True)]
+    path = tmp_path / "spike.csv"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match="outside the allowed range") as err:
+        analyze(Settings(input=InputSpec(path=str(path)), grid=8, k=5))
+    assert "\n" not in str(err.value)

@@ -732,6 +732,10 @@ def estimate_curvature(
         est = fn(vertices, faces, **options)
     except TypeError as exc:
         raise ValueError(f"bad option for curvature method {method!r}: {exc}") from None
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:  # a neighbourhood with no extent
+        raise ValueError(f"the {method} estimator cannot fit this surface: {exc or type(exc)}"
+                         " (a neighbourhood collapses: is the surface far rougher than its "
+                         "mesh spacing?)") from None
     log.debug("curvature by %s on %d vertices", est.method, len(vertices))
     return est
 
