@@ -65,15 +65,19 @@ def throughput(n: int) -> None:
             many = run_batch(ts, BatchFolder(Path(d) / "many"), progress=Quiet)
             peak = max(json.loads(p.read_text()).get("worker_peak_rss_mb") or 0
                        for p in (Path(d) / "many" / "rows").glob("*.json"))
-        rows.append((grid, k, n, loop, one.seconds, many.seconds, peak))
-    print(f"{local_workers()} workers on this machine; {n} surfaces each run\n")
+        rows.append((grid, k, n, loop, one, many, peak))
+    print(f"{local_workers()} workers on this machine; {n} surfaces each run; Dask times are "
+          "the whole run (cluster start and stop included) / from the first task to the "
+          "last result\n")
     print("| mesh × modes | plain loop, 1 thread | Dask, 1 worker (overhead) | "
           f"Dask, {local_workers()} workers | surfaces / min | peak RSS a worker |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for grid, k, count, loop, one, many, peak in rows:
         verts = {40: "5,025", 80: "20,081", 120: "45,225"}.get(grid, str(grid))
-        print(f"| {verts} × {k} | {loop:.1f} s | {one:.1f} s ({100 * (one / loop - 1):+.0f} %) "
-              f"| {many:.1f} s | {60 * count / many:.1f} | {peak:.0f} MiB |")
+        print(f"| {verts} × {k} | {loop:.1f} s | {one.seconds:.1f} / {one.compute_seconds:.1f} s "
+              f"({100 * (one.compute_seconds / loop - 1):+.0f} %) | {many.seconds:.1f} / "
+              f"{many.compute_seconds:.1f} s | {60 * count / many.seconds:.1f} | "
+              f"{peak:.0f} MiB |")
 
 
 _STAGE_SCRIPT = r"""

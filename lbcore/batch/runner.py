@@ -43,6 +43,9 @@ class BatchSummary:
         Tasks in the batch; analysed now; of those, failed; already done (resume).
     seconds : float
         Wall time of the run.
+    compute_seconds : float
+        From the first task handed to the cluster to the last result written (the
+        run without the cluster's start and stop).
     """
 
     total: int
@@ -50,6 +53,7 @@ class BatchSummary:
     failed: int
     skipped: int
     seconds: float
+    compute_seconds: float = 0.0
 
 
 def local_workers() -> int:
@@ -237,9 +241,11 @@ def run_batch(
     bar = (progress or (lambda n: Progress(n)))(len(pending))
     failed = 0
     finished = 0
+    compute = 0.0
     if pending:
         client, cluster = _client(workers, scheduler)
         try:
+            t_submit = time.perf_counter()
             from distributed import as_completed
 
             futures = client.map(run_task, pending, key=[f"lbcore-{digest[:8]}-{t.key}"
@@ -274,6 +280,7 @@ def run_batch(
                 finished += 1
                 failed += 0 if outcome.ok else 1
                 bar.update(outcome.ok)
+            compute = time.perf_counter() - t_submit
         finally:
             bar.close()
             client.close()
@@ -290,7 +297,7 @@ def run_batch(
     except OSError as exc:
         raise ValueError(f"cannot write into {folder.path}: {exc.strerror or exc}") from None
     return BatchSummary(len(tasks), finished, failed, len(tasks) - len(pending),
-                        time.perf_counter() - start)
+                        time.perf_counter() - start, compute)
 
 
 def settings_record(task: Task) -> dict[str, Any]:
