@@ -173,6 +173,13 @@ class ControlPanel(QWidget):
                 self.notes[name] = _RangeNote(label, s, _decimals(step))
                 form.addRow(self.notes[name])
             layout.addWidget(box)
+        # the bump's sign, next to h0 (the bump group's form is the last one built)
+        self.protrude = QCheckBox("cone protrudes (bump_sign = −1)")
+        self.protrude.setToolTip("subtract the bump from the sag: h0 > 0 is then a protruding "
+                                 "cone that steepens (keratoconus); unchecked, the paper's "
+                                 "Eq. 8 adds it (a depression); preset A-protruding")
+        form.insertRow(2, self.protrude)
+        self.protrude.toggled.connect(self.geometry_changed)
 
         noise = QGroupBox("Noise (awgn)")
         nf = QFormLayout(noise)
@@ -236,6 +243,35 @@ class ControlPanel(QWidget):
         self.k.valueChanged.connect(self.view_changed)
         self.field.currentIndexChanged.connect(self.view_changed)
 
+        recon = QGroupBox("Reconstruction (view d)")
+        rf = QFormLayout(recon)
+        self.recon_method = QComboBox()
+        self.recon_method.addItem("Laplace–Beltrami modes", "lb")
+        self.recon_method.addItem("Zernike (elevation, k terms)", "zernike")
+        self.recon_basis = QComboBox()
+        for name, text in (("neumann", "Neumann (the paper)"), ("dirichlet", "Dirichlet"),
+                           ("boundary", "boundary: harmonic + Dirichlet")):
+            self.recon_basis.addItem(text, name)
+        self.recon_target = QComboBox()
+        self.recon_target.addItem("coordinates x, y, z", "coordinates")
+        self.recon_target.addItem("residual over the best-fit sphere", "residual")
+        self.recon_method.setToolTip("rebuild the surface from k LB modes, or fit the "
+                                     "elevation with the first k Zernike terms (OSA/ANSI, "
+                                     "at most 231: order 20)")
+        self.recon_basis.setToolTip("the LB modes: Neumann (natural rim), Dirichlet (zero on "
+                                    "the rim), or the rim values' harmonic extension plus "
+                                    "Dirichlet modes (see docs/reconstruction.md); the "
+                                    "Dirichlet modes cost one more eigensolve per surface")
+        self.recon_target.setToolTip("what the LB modes expand: the vertex coordinates (Fig. 3) "
+                                     "or the elevation over the best-fit sphere")
+        rf.addRow("method", self.recon_method)
+        rf.addRow("LB basis", self.recon_basis)
+        rf.addRow("LB target", self.recon_target)
+        layout.addWidget(recon)
+        for box_ in (self.recon_method, self.recon_basis, self.recon_target):
+            box_.currentIndexChanged.connect(self.geometry_changed)
+        self.recon_method.currentIndexChanged.connect(self._recon_method_picked)
+
         self.error = QLabel("")
         self.error.setWordWrap(True)
         self.error.setStyleSheet("color: #b00020; font-weight: bold;")
@@ -258,6 +294,11 @@ class ControlPanel(QWidget):
             self.k.setMaximum(int(value))
         self.geometry_changed.emit()
 
+    def _recon_method_picked(self) -> None:
+        lb = self.recon_method.currentData() == "lb"
+        self.recon_basis.setEnabled(lb)
+        self.recon_target.setEnabled(lb)
+
     def state(self, base: ViewerState) -> ViewerState:
         """The state the widgets show, on top of ``base`` (motion, scale).
 
@@ -275,6 +316,10 @@ class ControlPanel(QWidget):
                      curvature=str(self.curvature.currentData()),
                      field=str(self.field.currentData()), kmax=int(self.kmax.value()),
                      k=min(int(self.k.value()), int(self.kmax.value())))
+        values["bump_sign"] = -1.0 if self.protrude.isChecked() else 1.0
+        st = replace(st, recon_method=str(self.recon_method.currentData()),
+                     recon_basis=str(self.recon_basis.currentData()),
+                     recon_target=str(self.recon_target.currentData()))
         st = st.with_params(**values)
         st.validate()
         return st
@@ -282,7 +327,8 @@ class ControlPanel(QWidget):
     def set_state(self, st: ViewerState) -> None:
         """Show ``st`` in the widgets without emitting anything."""
         widgets = [*self.sliders.values(), self.noise, self.snr, self.seed, self.grid,
-                   self.density, self.curvature, self.field, self.kmax, self.k]
+                   self.density, self.curvature, self.field, self.kmax, self.k,
+                   self.protrude, self.recon_method, self.recon_basis, self.recon_target]
         with ExitStack() as stack:
             for w in widgets:
                 stack.enter_context(signals_blocked(w))
@@ -301,6 +347,12 @@ class ControlPanel(QWidget):
             self.kmax.setValue(st.kmax)
             self.k.setMaximum(st.kmax)
             self.k.setValue(st.k)
+            self.protrude.setChecked(st.params.bump_sign < 0)
+            for box_, value in ((self.recon_method, st.recon_method),
+                                (self.recon_basis, st.recon_basis),
+                                (self.recon_target, st.recon_target)):
+                box_.setCurrentIndex(max(0, box_.findData(value)))
+        self._recon_method_picked()
 
     def show_error(self, text: str) -> None:
         """Show (or clear, with ``""``) a message next to the controls."""

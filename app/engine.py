@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from lbcore.analysis import stages
 from lbcore.spectral import Projections
 
+from .clinical_engine import EngineCache, clinical_data, recon_key
 from .state import ViewerState
 from .transfer import SHARED, exit_on_terminate, send_item
 
@@ -25,6 +26,11 @@ log = logging.getLogger(__name__)
 
 #: Eigensolves this process has started (reported to the window with every ``done``).
 _solves = 0
+
+#: The last geometry's results (the clinical layout's reconstructions reuse them).
+_cache = EngineCache()
+#: The generation of the last job started here.
+_last_started = [0]
 
 
 def solves() -> int:
@@ -87,19 +93,40 @@ def pipeline(job: Job) -> Iterator[tuple[str, int, object]]:
         yield ("error", job.generation, text)
 
 
+def _reconstruction(g: int, state: ViewerState) -> tuple[str, int, object]:
+    """The ``reconstruction`` item of the state's choice, from the cached geometry."""
+    global _solves
+    rec = _cache.recon(recon_key(state))
+    _solves += int(rec.solved)
+    return ("reconstruction", g, rec)
+
+
 def _items(job: Job) -> Iterator[tuple[str, int, object]]:
     global _solves
     t0 = time.perf_counter()
     g = job.generation
     ops = None
+    # The geometry of the job before, fully sent: only a reconstruction choice changed.
+    recon_only = _cache.holds(job.state.settings()) and _cache.generation == _last_started[0]
+    _last_started[0] = g
+    if recon_only:
+        _cache.generation = g
+        yield _reconstruction(g, job.state)
+        yield ("done", g, Done(time.perf_counter() - t0, _solves))
+        return
+    surf = kept_ops = None
     for stage in stages(job.state.settings(), progressive=True, allocate=SHARED.allocate,
                         project_k=job.state.k, clamp_k=True):
         if stage.kind == "step":
             yield ("stage", g, stage.value)
         elif stage.kind in ("surface", "curvature"):
             yield (stage.kind, g, stage.value)
+            if stage.kind == "surface":
+                surf = stage.value
+            else:  # the clinical maps come with the curvature
+                yield ("clinical", g, clinical_data(surf, stage.value))
         elif stage.kind == "operators":
-            ops = stage.value
+            ops = kept_ops = stage.value
             _solves += 1  # what follows is an eigensolve
         elif stage.kind == "pairs":  # eigenpairs converged so far, of the target
             yield ("progress", g, (stage.value, stage.target))
@@ -108,6 +135,10 @@ def _items(job: Job) -> Iterator[tuple[str, int, object]]:
             # the operators cross the pipe once; later bases of the same job come alone
             yield ("eigen", g, (ops, stage.value, extra))
             ops = None
+            if stage.kind == "eigenbasis":
+                _cache.keep(job.state.settings(), surf, kept_ops, stage.value)
+                _cache.generation = g
+                yield _reconstruction(g, job.state)
         elif stage.kind == "done":
             yield ("done", g, Done(time.perf_counter() - t0, _solves))
 

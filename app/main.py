@@ -60,6 +60,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-noise", action="store_true")
     p.add_argument("--k", type=int, help="eigenvectors in the reconstruction (default 100)")
     p.add_argument("--session", metavar="FILE", help="open a saved session")
+    p.add_argument("--layout", choices=("3d", "clinical"), default=None,
+                   help="the 3-D views (default) or the clinical en-face maps")
+    p.add_argument("--recon", metavar="METHOD[:BASIS:TARGET]",
+                   help="view (d)'s reconstruction: lb:neumann:coordinates (default), "
+                        "lb:boundary:residual, ..., or zernike")
     return p
 
 
@@ -89,6 +94,14 @@ def _initial_state(args: argparse.Namespace):
         st = replace(st, noise=False)
     if args.k is not None:
         st = replace(st, k=args.k)
+    if args.recon:
+        parts = args.recon.split(":")
+        if parts[0] == "zernike" and len(parts) == 1:
+            st = replace(st, recon_method="zernike")
+        elif parts[0] == "lb" and len(parts) == 3:
+            st = replace(st, recon_method="lb", recon_basis=parts[1], recon_target=parts[2])
+        else:
+            raise ValueError(f"--recon {args.recon!r}: expected zernike or lb:BASIS:TARGET")
     st.validate()
     return st
 
@@ -169,6 +182,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"lbviewer: error: {exc}", file=sys.stderr)
             window.close()  # stops the engine process it started
             return 2
+    if args.layout:
+        from .clinical_window import set_layout
+
+        set_layout(window, args.layout)
     window.show()
     status = {"code": 0}
     if args.screenshot:

@@ -48,6 +48,12 @@ class ViewerState:
     kmax : eigenpairs computed per geometry.
     k : eigenvectors in the reconstruction (1 … kmax); changing it never re-solves.
     field : scalar field of the spectrum and of view (c): gaussian, mean, thickness.
+    recon_method : view (d)'s reconstruction: "lb" (Laplace–Beltrami) or "zernike"
+        (the elevation's Zernike fit with as many terms as k).
+    recon_basis : the LB modes: "neumann" (the paper), "dirichlet", "boundary"
+        (harmonic extension of the rim values plus Dirichlet modes).
+    recon_target : what the LB modes expand: "coordinates" (x, y, z) or "residual"
+        (the elevation over the best-fit sphere).
     """
 
     params: CorneaParams = field(default_factory=lambda: PRESETS["A"])
@@ -62,6 +68,9 @@ class ViewerState:
     kmax: int = 300
     k: int = 100
     field: str = "mean"
+    recon_method: str = "lb"
+    recon_basis: str = "neumann"
+    recon_target: str = "coordinates"
 
     def settings(self) -> Settings:
         """The engine settings of the geometry part."""
@@ -147,6 +156,10 @@ class ViewerState:
         if self.field not in FIELD_NAMES:
             raise ValueError(f"unknown field {self.field!r}")
         _NUMBERS["kmax"].check(self.kmax)
+        for key, allowed in RECON_CHOICES.items():
+            if getattr(self, key) not in allowed:
+                raise ValueError(f"{key} = {_short(getattr(self, key))} must be one of "
+                                 f"{', '.join(allowed)}")
         Limit("k", 1, self.kmax, "whole eigenvectors, at most kmax", integer=True).check(self.k)
         # The engine computes at most vertices − 1 modes of kmax (a coarse custom grid).
         settings = self.settings()
@@ -164,6 +177,19 @@ _NUMBERS: dict[str, Limit] = {
     "k": Limit("k", 1, 500, "whole eigenvectors", integer=True),
 }
 _TRIPLES = ("rotate", "translate")
+
+#: The reconstruction choices of view (d) and the clinical layout's map (d).
+RECON_CHOICES: dict[str, tuple[str, ...]] = {
+    "recon_method": ("lb", "zernike"),
+    "recon_basis": ("neumann", "dirichlet", "boundary"),
+    "recon_target": ("coordinates", "residual"),
+}
+
+#: The clinical layout's view settings in a session, and the values each may take.
+CLINICAL_VIEW: dict[str, tuple] = {
+    "layout": ("3d", "clinical"),
+    "colour_scale": ("absolute 0.5", "absolute 1.5", "normalised"),
+}
 
 #: A session file larger than this is refused before it is read, bytes.
 SESSION_MAX_BYTES = 1_000_000
@@ -211,10 +237,16 @@ def _check_view(view: object) -> dict:
     """
     if not isinstance(view, dict):
         raise ValueError("'view' must be an object")
-    unknown = sorted(set(view) - {"top_view", "lock_ranges", "camera"})
+    unknown = sorted(set(view) - {"top_view", "lock_ranges", "camera", *CLINICAL_VIEW})
     if unknown:
         raise ValueError(f"unknown view setting {unknown[0]!r}")
     out: dict = {}
+    for key, allowed in CLINICAL_VIEW.items():
+        if key in view:
+            if view[key] not in allowed:
+                raise ValueError(f"{key} = {_short(view[key])} must be one of "
+                                 f"{', '.join(map(str, allowed))}")
+            out[key] = view[key]
     for key in ("top_view", "lock_ranges"):
         if key in view:
             if not isinstance(view[key], bool):

@@ -41,6 +41,7 @@ from lbcore.fields import FIELD_INFO, field_values
 from lbcore.mesh import lattice_subset
 from lbcore.spectral import Truncation, dna_distance, shape_dna
 
+from . import clinical_window
 from .control_ranges import check_fits
 from .controls import ControlPanel
 from .spectrum import SpectrumPanel
@@ -202,7 +203,7 @@ class MainWindow(QMainWindow):
         self._link_cameras()
         self.spectrum = SpectrumPanel()
         right = QSplitter(Qt.Orientation.Vertical)
-        right.addWidget(grid)
+        right.addWidget(clinical_window.build(self, grid))  # tabs: 3-D views | clinical
         right.addWidget(self.spectrum)
         right.setSizes([760, 240])
         split = QSplitter(Qt.Orientation.Horizontal)
@@ -236,6 +237,7 @@ class MainWindow(QMainWindow):
         # this long, then the latest is sent (the engine stops superseded work).
         self._debounced_request = qdebounced(self.request, timeout=80, leading=True)
         self._build_menus()
+        clinical_window.add_menu(self)
         self._sync = sync
         self.pending: ViewerState | None = None
         QTimer.singleShot(0, self.request)
@@ -402,7 +404,8 @@ class MainWindow(QMainWindow):
         self.controls.show_error("")
         self._mark_stale(False)
         if (self.shown is not None and st.geometry_key() == self.shown.geometry_key()
-                and st.kmax == self.shown.kmax and self.eigenbasis is not None):
+                and st.kmax == self.shown.kmax and self.eigenbasis is not None
+                and not clinical_window.needs_job(self, st)):
             self.shown = st
             self._view_changed()
             return
@@ -443,6 +446,7 @@ class MainWindow(QMainWindow):
             self._coefficients = None
             self._truncation = None
             self._coarse = self._display_subset()
+            clinical_window.on_result(self, kind, payload)
             self.views[0].show_surface(self.surface.vertices, self.surface.faces,
                                        self.surface.vertices[:, 2],
                                        robust_range(self.surface.vertices[:, 2]), self._coarse)
@@ -474,6 +478,8 @@ class MainWindow(QMainWindow):
             if target:
                 self.progress.setValue(max(self.progress.value(),
                                            30 + int(70 * min(pairs, target) / target)))
+        elif kind in ("clinical", "reconstruction"):
+            clinical_window.on_result(self, kind, payload)
         elif kind == "done":
             # After the renders and the redraw still waiting: ``computed`` means shown.
             gen = self.runner.generation
@@ -549,13 +555,17 @@ class MainWindow(QMainWindow):
         k = min(self.shown.k, self.eigenbasis.k)
         if self._truncation is None:
             self._truncation = Truncation(self.eigenbasis.vectors, self._coords)
-        rec = self._truncation(k)
+        chosen = clinical_window.rebuilt(self, k)  # the basis/target or Zernike chosen
+        rec = self._truncation(k) if chosen is None else chosen[0]
         dist = np.linalg.norm(rec - self.surface.vertices, axis=1) * 1000.0
         view = self.views[3]
         partial = (f" (of {self.shown.k}: first modes, the rest follow)"
                    if k < self.shown.k else "")
-        view.set_title(f"(d) reconstruction, k = {k}{partial}: "
+        what = f"k = {k}{partial}" if chosen is None else chosen[1]
+        view.set_title(f"(d) reconstruction, {what}: "
                        f"RMS {np.sqrt(np.mean(dist**2)):.1f} µm")
+        clinical_window.show_error(self, dist, f"(d) reconstruction error, {what}: RMS "
+                                   f"{np.sqrt(np.mean(dist**2)):.1f} µm")
         clim = view.clim if (self.lock_ranges and view.clim) else (0.0, max(
             float(np.percentile(dist, 99.5)), 1e-3))
         # A k change draws the coarse mesh at once, the full one when k stops moving.
@@ -652,7 +662,8 @@ class MainWindow(QMainWindow):
             f"vertex {idx}: ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.4f}) mm   "
             f"K = {self.curvature.gaussian[idx]:.4g} 1/mm²   "
             f"H = {self.curvature.mean[idx]:.4g} 1/mm   "
-            f"t = {self.surface.fields['thickness'][idx]:.4f} mm")
+            f"t = {self.surface.fields['thickness'][idx]:.4f} mm"
+            + clinical_window.picked_text(self, idx))
 
     def apply_preset(self, name: str) -> None:
         """Load one of :data:`VIEWER_PRESETS` (keeps mesh, noise and k settings)."""
@@ -676,7 +687,8 @@ class MainWindow(QMainWindow):
             "position": list(cam.position), "focal_point": list(cam.focal_point),
             "view_up": list(cam.up)})
         return {"top_view": self.top_view, "lock_ranges": self.lock_ranges, "camera": camera,
-                "preset": self.controls.preset.currentText()}
+                "preset": self.controls.preset.currentText(),
+                **clinical_window.view_settings(self)}
 
     def save_session(self, path: str | Path) -> None:
         """Write the session (raises ``ValueError`` with a message if it cannot)."""
@@ -694,6 +706,7 @@ class MainWindow(QMainWindow):
         self._set_preset_box(state, view.get("preset"))
         self.top_action.setChecked(bool(view.get("top_view", False)))
         self.lock_action.setChecked(bool(view.get("lock_ranges", False)))
+        clinical_window.apply_view(self, view)
         cam = view.get("camera")
         if isinstance(cam, dict):
             try:
@@ -814,6 +827,8 @@ class MainWindow(QMainWindow):
         painter = QPainter(pixmap)
         for v in self.views:
             widget = v.widget
+            if not widget.isVisible():  # the clinical layout is on screen
+                continue
             img = np.ascontiguousarray(v.image(1, False))
             qimg = QImage(img.data, img.shape[1], img.shape[0], 3 * img.shape[1],
                           QImage.Format.Format_RGB888)

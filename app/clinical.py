@@ -1,0 +1,465 @@
+"""The clinical layout: four en-face maps, their colour bars and the readouts panel.
+
+The maps arrive computed from the engine process (:class:`app.clinical_engine.ClinicalData`,
+with a :class:`~app.clinical_engine.Raster` that turns any per-vertex field into an
+image by one gather), so the GUI thread only colours pixels (~1 ms a map) and paints
+rings, axes and labels with QPainter. No lighting: a colour reads true against its bar.
+
+Orientation: +x to the examiner's right, +y superior (up). A Pentacam export's +x is
+temporal for OD (``surface.meta["eye"]``); the model has no eye and is labelled as an OD.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib import colormaps
+from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtGui import QColor, QFont, QImage, QPainter, QPen
+from PySide6.QtWidgets import (
+    QComboBox,
+    QGridLayout,
+    QHBoxLayout,
+    QLabel,
+    QSizePolicy,
+    QVBoxLayout,
+    QWidget,
+)
+
+from lbcore.readouts import locate
+from lbcore.spectral import Truncation
+
+from .clinical_engine import ClinicalData, Raster, ReconData
+
+__all__ = ["COLOUR_SCALES", "MapWidget", "ClinicalLayout", "Reconstructor", "band_scale",
+           "readouts_html", "ZONES_MM"]
+
+#: The colour scales offered: fixed bands (the power's step in D) or the map's own range.
+COLOUR_SCALES = ("normalised", "absolute 1.5", "absolute 0.5")
+
+#: Ring diameters drawn on every map, mm (the 3 mm zone is Sim-K's).
+ZONES_MM = (3.0, 5.0, 7.0)
+
+#: Bands of the normalised scale.
+NORMALISED_BANDS = 20
+
+#: The absolute scales: kind -> scale -> (step, low, high), in the map's unit. The
+#: power's 1.5 D and 0.5 D tables are the topographers' usual; the others are
+#: named after them (a coarse and a fine table).
+_ABSOLUTE: dict[str, dict[str, tuple[float, float, float]]] = {
+    "power": {"absolute 1.5": (1.5, 30.0, 69.0), "absolute 0.5": (0.5, 37.5, 50.5)},
+    "elevation": {"absolute 1.5": (5.0, -65.0, 65.0), "absolute 0.5": (2.5, -32.5, 32.5)},
+    "pachymetry": {"absolute 1.5": (20.0, 300.0, 820.0),
+                   "absolute 0.5": (10.0, 420.0, 680.0)},
+    "error": {"absolute 1.5": (5.0, 0.0, 130.0), "absolute 0.5": (1.0, 0.0, 26.0)},
+}
+
+_CMAPS = {"power": "turbo", "elevation": "RdYlBu_r", "pachymetry": "turbo_r", "error": "inferno"}
+
+
+def band_scale(kind: str, values: np.ndarray, scale: str) -> tuple[float, float, int]:
+    """The colour range and band count of a map: ``(low, high, bands)``.
+
+    Parameters
+    ----------
+    kind : {"power", "elevation", "pachymetry", "error"}
+    values : ndarray
+        The map's values (NaN ignored).
+    scale : one of :data:`COLOUR_SCALES`
+        ``normalised``: the values' own minimum to maximum; ``absolute …``: a fixed
+        table of bands (for power 1.5 D from 30 to 69 D, or 0.5 D from 37.5 to 50.5 D).
+    """
+    if scale != "normalised":
+        step, lo, hi = _ABSOLUTE[kind][scale]
+        return lo, hi, int(round((hi - lo) / step))
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return 0.0, 1.0, NORMALISED_BANDS
+    lo, hi = float(v.min()), float(v.max())
+    if hi - lo < 1e-9:
+        hi = lo + 1e-9
+    return lo, hi, NORMALISED_BANDS
+
+
+def _lut(name: str, bands: int) -> np.ndarray:
+    """``bands`` RGBA colours of a colour map, uint8, shape (bands, 4)."""
+    cmap = colormaps[name]
+    return (np.asarray(cmap((np.arange(bands) + 0.5) / bands)) * 255).astype(np.uint8)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.6g}".replace("-", "−")
+
+
+class MapWidget(QWidget):
+    """One flat-shaded en-face map with rings, axes, orientation labels and a colour bar.
+
+    Signals
+    -------
+    hovered(float, float) : the mouse's x, y in mm (apex frame).
+    """
+
+    hovered = Signal(float, float)
+
+    def __init__(self, title: str, unit: str, kind: str, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.title, self.unit, self.kind = title, unit, kind
+        self.setMouseTracking(True)
+        self.setMinimumSize(320, 260)
+        self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
+        self.values: np.ndarray | None = None  # the image's values, (size, size)
+        self.raster: Raster | None = None
+        self.clim: tuple[float, float, int] | None = None
+        self.eye: str | None = None
+        self._qimage: QImage | None = None
+        self._rgba: np.ndarray | None = None
+
+    def set_map(self, image: np.ndarray, raster: Raster, clim: tuple[float, float, int],
+                eye: str | None, title: str | None = None) -> None:
+        """Show an image of values (NaN: outside the mesh) in ``clim``'s bands."""
+        self.values, self.raster, self.clim, self.eye = image, raster, clim, eye
+        if title is not None:
+            self.title = title
+        lo, hi, bands = clim
+        lut = _lut(_CMAPS[self.kind], bands)
+        with np.errstate(invalid="ignore"):
+            idx = np.floor((image - lo) / (hi - lo) * bands)
+        finite = np.isfinite(idx)
+        idx = np.clip(np.where(finite, idx, 0), 0, bands - 1).astype(np.int64)
+        rgba = lut[idx]
+        rgba[~finite] = (255, 255, 255, 255)
+        self._rgba = np.ascontiguousarray(rgba)
+        h, w = image.shape
+        self._qimage = QImage(self._rgba.data, w, h, 4 * w, QImage.Format.Format_RGBA8888)
+        self.update()
+
+    # -- geometry of the drawing ------------------------------------------------------
+    def _map_rect(self) -> QRectF:
+        top, bottom, left, bar = 22, 30, 26, 86
+        side = max(10.0, min(self.width() - left - bar - 10, self.height() - top - bottom))
+        return QRectF(left, top, side, side)
+
+    def _to_screen(self, rect: QRectF, x: float, y: float) -> QPointF:
+        h = self.raster.half
+        return QPointF(rect.left() + (x + h) / (2 * h) * rect.width(),
+                       rect.top() + (h - y) / (2 * h) * rect.height())
+
+    def to_mm(self, px: float, py: float) -> tuple[float, float] | None:
+        """The mm position of a widget pixel (None off the map)."""
+        if self.raster is None:
+            return None
+        rect = self._map_rect()
+        if not rect.contains(QPointF(px, py)):
+            return None
+        h = self.raster.half
+        return (-h + (px - rect.left()) / rect.width() * 2 * h,
+                h - (py - rect.top()) / rect.height() * 2 * h)
+
+    def mouseMoveEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """Report the mouse's position in mm (``hovered``)."""
+        where = self.to_mm(event.position().x(), event.position().y())
+        if where is not None:
+            self.hovered.emit(*where)
+        super().mouseMoveEvent(event)
+
+    def paintEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        """The image, then rings, axes, orientation labels and the colour bar."""
+        p = QPainter(self)
+        p.fillRect(self.rect(), QColor("white"))
+        font = QFont(self.font())
+        font.setPointSizeF(max(7.0, font.pointSizeF() * 0.9))
+        p.setFont(font)
+        p.setPen(QColor("black"))
+        p.drawText(QRectF(4, 2, self.width() - 8, 18), Qt.AlignmentFlag.AlignLeft, self.title)
+        if self._qimage is None or self.raster is None:
+            p.end()
+            return
+        rect = self._map_rect()
+        p.drawImage(rect, self._qimage)
+        self._paint_overlay(p, rect)
+        self._paint_bar(p, rect)
+        p.end()
+
+    def _paint_overlay(self, p: QPainter, rect: QRectF) -> None:
+        h = self.raster.half
+        c = self._to_screen(rect, 0.0, 0.0)
+        scale = rect.width() / (2 * h)
+        pen = QPen(QColor(0, 0, 0, 150))
+        pen.setWidthF(1.0)
+        p.setPen(pen)
+        p.drawLine(QPointF(rect.left(), c.y()), QPointF(rect.right(), c.y()))
+        p.drawLine(QPointF(c.x(), rect.top()), QPointF(c.x(), rect.bottom()))
+        reach = float(np.hypot(*self._extent()))
+        for d in ZONES_MM:
+            r = d / 2
+            if r > reach:
+                continue  # outside the aperture
+            p.setPen(QPen(QColor(0, 0, 0, 170), 1.0, Qt.PenStyle.DashLine))
+            p.drawEllipse(c, r * scale, r * scale)
+            p.setPen(QColor("black"))
+            p.drawText(QPointF(c.x() + r * scale * 0.71 + 2, c.y() - r * scale * 0.71 - 2),
+                       f"{d:g}")
+        p.setPen(QColor("black"))
+        for mm in range(-int(h), int(h) + 1):  # ticks along the bottom and left edges
+            q = self._to_screen(rect, mm, -h)
+            p.drawLine(QPointF(q.x(), rect.bottom()), QPointF(q.x(), rect.bottom() + 4))
+            if mm % 2 == 0:
+                p.drawText(QRectF(q.x() - 14, rect.bottom() + 4, 28, 14),
+                           Qt.AlignmentFlag.AlignHCenter, _fmt(mm))
+            q = self._to_screen(rect, -h, mm)
+            p.drawLine(QPointF(rect.left() - 4, q.y()), QPointF(rect.left(), q.y()))
+            if mm % 2 == 0:
+                p.drawText(QRectF(0, q.y() - 7, rect.left() - 5, 14),
+                           Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter, _fmt(mm))
+        p.drawText(QRectF(rect.right() - 30, rect.bottom() + 4, 30, 14),
+                   Qt.AlignmentFlag.AlignRight, "mm")
+        right, left = ("T", "N") if self.eye != "OS" else ("N", "T")
+        bold = QFont(p.font())
+        bold.setBold(True)
+        p.setFont(bold)
+        for text, x, y in (("S", c.x(), rect.top() + 9), ("I", c.x(), rect.bottom() - 9),
+                           (right, rect.right() - 9, c.y()), (left, rect.left() + 9, c.y())):
+            box = QRectF(x - 8, y - 8, 16, 16)
+            p.fillRect(box, QColor(255, 255, 255, 200))
+            p.drawText(box, Qt.AlignmentFlag.AlignCenter, text)
+        p.setFont(self.font())
+
+    def _extent(self) -> tuple[float, float]:
+        inside = self.raster.inside.reshape(self.raster.size, self.raster.size)
+        rows, cols = np.nonzero(inside)
+        if rows.size == 0:
+            return (0.0, 0.0)
+        x0, y0 = self.raster.pixel_mm(rows.min(), cols.min())
+        return (abs(x0), abs(y0))
+
+    def _paint_bar(self, p: QPainter, rect: QRectF) -> None:
+        lo, hi, bands = self.clim
+        lut = _lut(_CMAPS[self.kind], bands)
+        x = rect.right() + 10
+        bar = QRectF(x, rect.top(), 14, rect.height())
+        for i in range(bands):  # band 0 at the bottom
+            y0 = bar.bottom() - (i + 1) * bar.height() / bands
+            r, g, b, _ = lut[i]
+            p.fillRect(QRectF(bar.left(), y0, bar.width(), bar.height() / bands + 0.5),
+                       QColor(int(r), int(g), int(b)))
+        p.setPen(QColor("black"))
+        p.drawRect(bar)
+        every = max(1, int(np.ceil(bands / max(2, rect.height() // 16))))
+        for i in range(0, bands + 1, every):
+            y = bar.bottom() - i * bar.height() / bands
+            value = lo + (hi - lo) * i / bands
+            p.drawLine(QPointF(bar.right(), y), QPointF(bar.right() + 3, y))
+            p.drawText(QRectF(bar.right() + 4, y - 7, 64, 14),
+                       Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignVCenter,
+                       f"{value:.1f}".replace("-", "−"))
+        p.drawText(QRectF(bar.left() - 4, bar.bottom() + 4, 70, 14),
+                   Qt.AlignmentFlag.AlignLeft, self.unit)
+
+
+def readouts_html(r: dict) -> str:
+    """The readouts panel's text: Sim-K, Kmax, BFS, pachymetry, I−S and Q."""
+    def num(x, d=2, unit=""):
+        return "—" if x is None else f"{x:.{d}f}{unit}".replace("-", "−")
+
+    rows = []
+    sk = r.get("sim_k") or {}
+    rows.append(("Sim-K flat", num(sk.get("flat_d"), 2, " D")))
+    rows.append(("Sim-K steep", num(sk.get("steep_d"), 2, " D")))
+    rows.append(("axis (flat)", num(sk.get("axis_deg"), 0, "°")))
+    rows.append(("astigmatism", num(sk.get("astig_d"), 2, " D")))
+    km = r.get("kmax") or {}
+    rows.append(("Kmax", num(km.get("d"), 2, " D")))
+    rows.append(("  at x, y", f"{num(km.get('x_mm'))}, {num(km.get('y_mm'))} mm"))
+    bfs = r.get("bfs") or {}
+    rows.append((f"BFS ({num(bfs.get('zone_mm'), 0)} mm)", num(bfs.get("radius_mm"), 3, " mm")))
+    rows.append(("BFS RMS", num(bfs.get("rms_um"), 1, " µm")))
+    pa = r.get("pachymetry")
+    if pa:
+        rows.append(("pachymetry apex", num(pa.get("apex_um"), 0, " µm")))
+        rows.append(("thinnest", num(pa.get("min_um"), 0, " µm")))
+        rows.append(("  at x, y", f"{num(pa.get('min_x_mm'))}, {num(pa.get('min_y_mm'))} mm"))
+    rows.append(("I − S", num(r.get("i_s_d"), 2, " D")))
+    rows.append(("Q (conic)", num(r.get("q"), 3)))
+    cells = "".join(f"<tr><td>{a}</td><td align='right'>&nbsp;<b>{b}</b></td></tr>"
+                    for a, b in rows)
+    notes = r.get("notes") or []
+    extra = "".join(f"<p style='color:#666'>{n}</p>" for n in notes)
+    return f"<table>{cells}</table>{extra}"
+
+
+class Reconstructor:
+    """The window's side of a :class:`ReconData`: rebuilt positions for any k, by products.
+
+    ``positions(k)`` adds or removes only the terms that changed since the last call
+    (:class:`lbcore.spectral.Truncation`).
+    """
+
+    def __init__(self, data: ReconData, neumann_vectors: np.ndarray) -> None:
+        self.data = data
+        vectors = data.vectors if data.vectors is not None else neumann_vectors
+        self.count = min(vectors.shape[1], data.coefficients.shape[0])
+        self.truncation = Truncation(vectors[:, :self.count], data.coefficients[:self.count])
+
+    def positions(self, k: int, vertices: np.ndarray) -> np.ndarray:
+        """Positions rebuilt from ``min(k, count)`` terms, shape (n, 3), mm."""
+        total = self.data.offset + self.truncation(max(1, min(int(k), self.count)))
+        return self.data.positions_from(vertices, total)
+
+    def label(self, k: int) -> str:
+        """What view (d) shows with ``k``: method, basis, target and the terms used."""
+        d = self.data
+        used = min(int(k), self.count)
+        if d.method == "zernike":
+            more = f" (all {self.count} terms to order 20)" if k > self.count else ""
+            return f"Zernike, {used} terms{more}"
+        return f"LB {d.basis} / {d.target}, k = {used}"
+
+
+class ClinicalLayout(QWidget):
+    """Four en-face maps, the readouts panel and the value under the mouse.
+
+    Maps: (a) axial power, (b) elevation relative to the BFS, (c) pachymetry (or
+    tangential power without a thickness), (d) the reconstruction's error.
+    """
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.data: ClinicalData | None = None
+        self.faces: np.ndarray | None = None
+        self._error: tuple[np.ndarray, str] | None = None
+        self._mouse: tuple[float, float] | None = None
+        outer = QHBoxLayout(self)
+        left = QVBoxLayout()
+        bar = QHBoxLayout()
+        bar.addWidget(QLabel("colour scale"))
+        self.scale = QComboBox()
+        for s in COLOUR_SCALES:
+            self.scale.addItem({"normalised": "normalised (each map's range)",
+                                "absolute 1.5": "absolute, 1.5 D steps",
+                                "absolute 0.5": "absolute, 0.5 D steps"}[s], s)
+        self.scale.setToolTip("absolute: fixed bands (power 1.5 D from 30 to 69 D, or 0.5 D "
+                              "from 37.5 to 50.5 D; elevation 5 or 2.5 µm; pachymetry 20 or "
+                              "10 µm); normalised: each map's minimum to maximum, 20 bands")
+        self.scale.currentIndexChanged.connect(self.redraw)
+        bar.addWidget(self.scale)
+        self.eye = QLabel("")
+        bar.addWidget(self.eye, 1)
+        left.addLayout(bar)
+        grid = QGridLayout()
+        self.maps = [
+            MapWidget("(a) axial power", "D", "power"),
+            MapWidget("(b) elevation relative to the BFS", "µm", "elevation"),
+            MapWidget("(c) pachymetry", "µm", "pachymetry"),
+            MapWidget("(d) reconstruction error", "µm", "error"),
+        ]
+        for i, m in enumerate(self.maps):
+            grid.addWidget(m, i // 2, i % 2)
+            m.hovered.connect(self.hover)
+        left.addLayout(grid, 1)
+        outer.addLayout(left, 1)
+        side = QVBoxLayout()
+        title = QLabel("<b>Readouts</b>")
+        side.addWidget(title)
+        self.readouts = QLabel("")
+        self.readouts.setTextFormat(Qt.TextFormat.RichText)
+        self.readouts.setWordWrap(True)
+        self.readouts.setToolTip("lbcore.readouts of the surface on screen (see "
+                                 "docs/readouts.md): positions in mm from the apex, "
+                                 "+x to the right, +y superior")
+        side.addWidget(self.readouts)
+        side.addWidget(QLabel("<b>Under the mouse</b>"))
+        self.mouse = QLabel("hover over a map")
+        self.mouse.setWordWrap(True)
+        side.addWidget(self.mouse)
+        side.addStretch(1)
+        panel = QWidget()
+        panel.setLayout(side)
+        panel.setFixedWidth(230)
+        outer.addWidget(panel)
+
+    # -- data -------------------------------------------------------------------------
+    def set_data(self, data: ClinicalData, faces: np.ndarray) -> None:
+        """A new surface's maps and readouts (the mouse readout follows)."""
+        self.data, self.faces = data, faces
+        self._error = None
+        self.readouts.setText(readouts_html(data.readouts))
+        if data.eye is None:
+            self.eye.setText("orientation: as OD (the model has no eye)")
+            tip = ("+x is drawn to the right and +y up (superior). The model has no eye: "
+                   "the labels assume OD, +x temporal (T) and −x nasal (N)")
+        else:
+            self.eye.setText(f"orientation: {data.eye} (from the file)")
+            tip = (f"+x to the right, +y up (superior); the file says {data.eye}: "
+                   f"+x is {'temporal' if data.eye == 'OD' else 'nasal'}")
+        self.eye.setToolTip(tip)
+        for m in self.maps:
+            m.setToolTip(tip)
+        self.maps[2].title = ("(c) pachymetry" if data.pachymetry is not None
+                              else "(c) tangential power")
+        self.maps[2].unit = "µm" if data.pachymetry is not None else "D"
+        self.maps[2].kind = "pachymetry" if data.pachymetry is not None else "power"
+        self.redraw()
+        if self._mouse is not None:
+            self.hover(*self._mouse)
+
+    def map_values(self, i: int) -> np.ndarray | None:
+        """The per-vertex values map ``i`` shows (None before they arrive)."""
+        d = self.data
+        if d is None:
+            return None
+        if i == 3:
+            return None if self._error is None else self._error[0]
+        return [d.axial_power, d.bfs_elevation,
+                d.pachymetry if d.pachymetry is not None else d.tangential_power][i]
+
+    def redraw(self) -> None:
+        """Colour all four maps again (a new surface or colour scale)."""
+        if self.data is None:
+            return
+        for i in range(3):
+            self._draw(i)
+        if self._error is not None:
+            self._draw(3, self._error[1])
+
+    def _draw(self, i: int, title: str | None = None) -> None:
+        values = self.map_values(i)
+        m = self.maps[i]
+        clim = band_scale(m.kind, values, str(self.scale.currentData()))
+        m.set_map(self.data.raster.image(values), self.data.raster, clim, self.data.eye, title)
+
+    def set_error(self, error_um: np.ndarray, title: str) -> None:
+        """Map (d): the reconstruction's distance to the surface per vertex, µm."""
+        if self.data is None or len(error_um) != self.data.n_vertices:
+            return
+        self._error = (np.asarray(error_um, dtype=float), title)
+        self._draw(3, title)
+
+    def value_at(self, x: float, y: float) -> dict[str, float] | None:
+        """The maps' values at a point of the en-face plane (None off the mesh)."""
+        d = self.data
+        if d is None:
+            return None
+        corners, weights = locate(d.xy, self.faces, np.array([[x, y]]))
+        if corners[0, 0] < 0:
+            return None
+        out = {}
+        names = (("axial_power", d.axial_power), ("tangential_power", d.tangential_power),
+                 ("bfs_elevation", d.bfs_elevation), ("pachymetry", d.pachymetry))
+        for name, values in names:
+            if values is not None:
+                out[name] = float(weights[0] @ values[corners[0]])
+        return out
+
+    def hover(self, x: float, y: float) -> None:
+        """Show the values under the mouse at ``(x, y)`` mm."""
+        self._mouse = (x, y)
+        v = self.value_at(x, y)
+        if v is None:
+            self.mouse.setText(f"x {x:.2f}, y {y:.2f} mm: outside the surface".replace("-", "−"))
+            return
+        text = (f"x {x:.2f}, y {y:.2f} mm<br>axial {v['axial_power']:.2f} D<br>"
+                f"tangential {v['tangential_power']:.2f} D<br>"
+                f"elevation {v['bfs_elevation']:.1f} µm")
+        if "pachymetry" in v:
+            text += f"<br>pachymetry {v['pachymetry']:.0f} µm"
+        self.mouse.setText(text.replace("-", "−"))
