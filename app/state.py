@@ -237,10 +237,15 @@ def _check_view(view: object) -> dict:
     """
     if not isinstance(view, dict):
         raise ValueError("'view' must be an object")
-    unknown = sorted(set(view) - {"top_view", "lock_ranges", "camera", *CLINICAL_VIEW})
+    unknown = sorted(set(view) - {"top_view", "lock_ranges", "camera", "preset",
+                                  *CLINICAL_VIEW})
     if unknown:
         raise ValueError(f"unknown view setting {unknown[0]!r}")
     out: dict = {}
+    if "preset" in view:  # the Preset box's name (the window saves it; unknown names ignored)
+        if not isinstance(view["preset"], str):
+            raise ValueError(f"preset = {_short(view['preset'])} must be a string")
+        out["preset"] = view["preset"]
     for key, allowed in CLINICAL_VIEW.items():
         if key in view:
             if view[key] not in allowed:

@@ -2,7 +2,13 @@
 reconstruction, and the cost of a k change. Needs a display (run under xvfb-run).
 
     xvfb-run -a python benchmarks/viewer.py [--densities 20081,45225] [--kmax 300] \
-        [--changes 3] [--reference arpack|none]
+        [--changes 3] [--reference arpack|none] [--layout 3d|clinical]
+
+``--layout clinical`` runs the same changes with the clinical layout on screen and
+prints a second table: the engine's seconds for the maps, readouts and raster
+(``ClinicalData.seconds``), when the maps reach the window after the slider's move,
+and the GUI thread's time to colour and paint the four maps (a new surface) and map
+(d) (each k change).
 
 Prints one table; nothing here is asserted (the machine is shared and noisy). The times
 of a geometry change are the medians of ``--changes`` changes (and the best, for the
@@ -67,11 +73,34 @@ def wait_for(app, predicate, timeout_s=600.0):
         heartbeat.stop()
 
 
+def _timed(obj, name: str, into: list[float]) -> None:
+    """Wrap ``obj.name`` so that each call's seconds are appended to ``into``."""
+    original = getattr(obj, name)
+
+    def wrapper(*args, **kwargs):
+        t = time.perf_counter()
+        out = original(*args, **kwargs)
+        into.append(time.perf_counter() - t)
+        return out
+
+    setattr(obj, name, wrapper)
+
+
 def measure(app, density: int, kmax: int, changes: int = 1,
-            reference: str = "arpack") -> dict[str, float]:
+            reference: str = "arpack", layout: str = "3d") -> dict[str, float]:
+    from app.clinical_window import set_layout
+
     state = replace(ViewerState(), grid=grid_for_density(density), kmax=kmax, k=100)
     w = MainWindow(state)
     w.resize(1600, 1000)
+    set_layout(w, layout)
+    clinical = {"engine": [], "set_data": [], "set_error": [], "paint": []}
+    _timed(w.clinical, "set_data", clinical["set_data"])
+    _timed(w.clinical, "set_error", clinical["set_error"])
+    for m in w.clinical.maps:
+        _timed(m, "paintEvent", clinical["paint"])
+    w.runner.result.connect(lambda kind, payload: clinical["engine"].append(payload.seconds)
+                            if kind == "clinical" else None)
     w.show()
     done = {"n": 0}
     w.computed.connect(lambda: done.__setitem__("n", done["n"] + 1))
@@ -103,14 +132,15 @@ def measure(app, density: int, kmax: int, changes: int = 1,
     timer.start()
     # ``changes`` geometry changes one after the other (h0 0.30, 0.25, 0.30, …), each
     # timed from the slider's move; the medians are reported, and the best.
-    per_change: dict[str, list[float]] = {"curvature": [], "eigen": [], "last eigen": []}
+    per_change: dict[str, list[float]] = {"curvature": [], "eigen": [], "last eigen": [],
+                                          "clinical": []}
     for i in range(changes):
         stamps.clear()
         t0 = time.perf_counter()
         w.controls.sliders["h0"].setValue(0.3 if i % 2 == 0 else 0.25)  # sent at once
         wait_for(app, lambda i=i: done["n"] >= 2 + i)
         for key, values in per_change.items():
-            values.append(stamps[key] - t0)
+            values.append(stamps.get(key, float("nan")) - t0)
     timer.stop()
     if refs:
         refs.append(reference_seconds(moved, reference))
@@ -154,7 +184,17 @@ def measure(app, density: int, kmax: int, changes: int = 1,
     timer.stop()
     k_gaps = list(gaps)
     w.close()
+    n_changes = len(per_change["clinical"])
     return {
+        "clinical_engine_s": float(np.median(clinical["engine"][-n_changes:])),
+        "clinical_shown_s": float(np.median(per_change["clinical"])),
+        "clinical_set_data_ms": 1000 * float(np.median(clinical["set_data"][-n_changes:])),
+        "clinical_set_error_ms": 1000 * float(np.median(clinical["set_error"]))
+        if clinical["set_error"] else float("nan"),
+        "clinical_set_error_max_ms": 1000 * float(np.max(clinical["set_error"]))
+        if clinical["set_error"] else float("nan"),
+        "clinical_paint_ms": 1000 * float(np.median(clinical["paint"]))
+        if clinical["paint"] else float("nan"),
         "max_gap_ms": float(max(geometry_gaps) - 10.0),
         "k_gap_ms": float(max(k_gaps) - 10.0),
         "curvature_s": float(np.median(per_change["curvature"])),
@@ -177,6 +217,8 @@ def main() -> None:
     ap.add_argument("--changes", type=int, default=3)
     ap.add_argument("--reference", choices=("arpack", "block", "none"), default="arpack",
                     help="solver timed on the same surface before and after (none: skip)")
+    ap.add_argument("--layout", choices=("3d", "clinical"), default="3d",
+                    help="the layout on screen while the changes are timed")
     args = ap.parse_args()
     app = QApplication.instance() or QApplication([])
     print("| vertices | modes | worst GUI stall ms | curvature shown s | first modes shown s "
@@ -185,8 +227,10 @@ def main() -> None:
           f"| {args.reference} s (before / after mean, spread) | all modes / {args.reference} "
           "| issue's ratio |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    clinical_rows = []
     for d in (int(x) for x in args.densities.split(",")):
-        r = measure(app, d, args.kmax, args.changes, args.reference)
+        r = measure(app, d, args.kmax, args.changes, args.reference, args.layout)
+        clinical_rows.append((d, r))
         goal, quoted = TARGETS.get(d, (float("nan"), float("nan")))
         print(f"| {d:,} | {args.kmax} | {r['max_gap_ms']:.0f} | {r['curvature_s']:.2f} | "
               f"{r['first_reconstruction_s']:.2f} | {r['reconstruction_s']:.2f} / "
@@ -196,6 +240,16 @@ def main() -> None:
               f"| {r['k_gap_ms']:.0f} | {r['reference_s']:.2f} ({r['reference_spread_s']:.2f}) "
               f"| {r['reconstruction_s'] / r['reference_s']:.3f} | {goal / quoted:.3f} |",
               flush=True)
+    print(f"\nclinical maps ({args.layout} layout on screen)")
+    print("| vertices | engine: maps + readouts + raster s | maps shown after the move s "
+          "| curvature shown s | GUI: four maps coloured ms | GUI: map (d) per k change ms "
+          "(median / max) | GUI: one map painted ms |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for d, r in clinical_rows:
+        print(f"| {d:,} | {r['clinical_engine_s']:.3f} | {r['clinical_shown_s']:.2f} | "
+              f"{r['curvature_s']:.2f} | {r['clinical_set_data_ms']:.1f} | "
+              f"{r['clinical_set_error_ms']:.1f} / {r['clinical_set_error_max_ms']:.1f} | "
+              f"{r['clinical_paint_ms']:.1f} |", flush=True)
 
 
 if __name__ == "__main__":
