@@ -374,7 +374,7 @@ class ClinicalLayout(QWidget):
         side.addStretch(1)
         panel = QWidget()
         panel.setLayout(side)
-        panel.setFixedWidth(230)
+        panel.setFixedWidth(255)
         outer.addWidget(panel)
 
     # -- data -------------------------------------------------------------------------
