@@ -11,6 +11,8 @@ temporal for OD (``surface.meta["eye"]``); the model has no eye and is labelled 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from matplotlib import colormaps
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
@@ -81,6 +83,7 @@ def band_scale(kind: str, values: np.ndarray, scale: str) -> tuple[float, float,
     return lo, hi, NORMALISED_BANDS
 
 
+@functools.lru_cache(maxsize=64)
 def _lut(name: str, bands: int) -> np.ndarray:
     """``bands`` RGBA colours of a colour map, uint8, shape (bands, 4)."""
     cmap = colormaps[name]
@@ -322,8 +325,9 @@ class ClinicalLayout(QWidget):
     tangential power without a thickness), (d) the reconstruction's error.
     """
 
-    def __init__(self, parent: QWidget | None = None) -> None:
+    def __init__(self, turns=None, parent: QWidget | None = None) -> None:
         super().__init__(parent)
+        self.turns = turns  # app.turns.TurnQueue: each map coloured in a turn of its own
         self.data: ClinicalData | None = None
         self.faces: np.ndarray | None = None
         self._error: tuple[np.ndarray, str] | None = None
@@ -417,9 +421,16 @@ class ClinicalLayout(QWidget):
         if self.data is None:
             return
         for i in range(3):
-            self._draw(i)
+            self._later(f"clinical map {i}", lambda i=i: self._draw(i))
         if self._error is not None:
-            self._draw(3, self._error[1])
+            self._later("clinical map 3", lambda: self._draw(3, self._error[1])
+                        if self._error is not None else None)
+
+    def _later(self, key: str, task) -> None:
+        if self.turns is None:
+            task()
+        else:
+            self.turns.add(key, task)
 
     def _draw(self, i: int, title: str | None = None) -> None:
         values = self.map_values(i)
@@ -432,7 +443,7 @@ class ClinicalLayout(QWidget):
         if self.data is None or len(error_um) != self.data.n_vertices:
             return
         self._error = (np.asarray(error_um, dtype=float), title)
-        self._draw(3, title)
+        self._later("clinical map 3", lambda: self._draw(3, title))
 
     def value_at(self, x: float, y: float) -> dict[str, float] | None:
         """The maps' values at a point of the en-face plane (None off the mesh)."""

@@ -101,29 +101,48 @@ def raster(xy: np.ndarray, faces: np.ndarray, size: int = RASTER_SIZE,
     -------
     Raster
     """
-    from matplotlib.tri import TrapezoidMapTriFinder, Triangulation
-
     xy = np.asarray(xy, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
     if half is None:
         half = float(np.ceil(np.abs(xy).max() * 10) / 10)
     step = 2 * half / size
-    centres = -half + (np.arange(size) + 0.5) * step
-    px, py = np.meshgrid(centres, centres[::-1])
-    px, py = px.ravel(), py.ravel()
-    tri = Triangulation(xy[:, 0], xy[:, 1], np.asarray(faces))
-    found = TrapezoidMapTriFinder(tri)(px, py)
-    inside = found >= 0
-    corners = np.zeros((px.size, 3), dtype=np.int32)
-    weights = np.zeros((px.size, 3), dtype=np.float32)
-    f = np.asarray(faces)[found[inside]]
-    a, b, c = xy[f[:, 0]], xy[f[:, 1]], xy[f[:, 2]]
-    v0, v1 = b - a, c - a
-    w = np.column_stack([px[inside], py[inside]]) - a
-    det = v0[:, 0] * v1[:, 1] - v0[:, 1] * v1[:, 0]
-    l1 = (w[:, 0] * v1[:, 1] - w[:, 1] * v1[:, 0]) / det
-    l2 = (v0[:, 0] * w[:, 1] - v0[:, 1] * w[:, 0]) / det
-    corners[inside] = f
-    weights[inside] = np.column_stack([1.0 - l1 - l2, l1, l2])
+    # continuous pixel coordinates of the vertices (pixel centres at whole numbers)
+    col = (xy[:, 0] + half) / step - 0.5
+    row = (half - xy[:, 1]) / step - 0.5
+    fc, fr = col[faces], row[faces]  # (f, 3)
+    c0 = np.ceil(fc.min(axis=1) - 1e-9).astype(np.int64)
+    r0 = np.ceil(fr.min(axis=1) - 1e-9).astype(np.int64)
+    width = int((np.floor(fc.max(axis=1) + 1e-9) - c0).max()) + 1
+    height = int((np.floor(fr.max(axis=1) + 1e-9) - r0).max()) + 1
+    corners = np.zeros((size * size, 3), dtype=np.int32)
+    weights = np.zeros((size * size, 3), dtype=np.float32)
+    inside = np.zeros(size * size, dtype=bool)
+    # every triangle against the pixel centres of its bounding box (a few each on a
+    # lattice-like mesh), in chunks of triangles so that memory stays bounded
+    offsets = np.stack(np.meshgrid(np.arange(height), np.arange(width), indexing="ij"),
+                       axis=-1).reshape(-1, 2)  # (o, 2): row, col
+    chunk = max(1, 4_000_000 // len(offsets))
+    for start in range(0, len(faces), chunk):
+        sl = slice(start, start + chunk)
+        pr = r0[sl, None] + offsets[None, :, 0]  # (f, o)
+        pc = c0[sl, None] + offsets[None, :, 1]
+        a_c, a_r = fc[sl, 0, None], fr[sl, 0, None]
+        v0c, v0r = fc[sl, 1, None] - a_c, fr[sl, 1, None] - a_r
+        v1c, v1r = fc[sl, 2, None] - a_c, fr[sl, 2, None] - a_r
+        wc, wr = pc - a_c, pr - a_r
+        det = v0c * v1r - v0r * v1c
+        with np.errstate(invalid="ignore", divide="ignore"):
+            l1 = (wc * v1r - wr * v1c) / det
+            l2 = (v0c * wr - v0r * wc) / det
+        l0 = 1.0 - l1 - l2
+        tol = -1e-9
+        hit = ((l0 >= tol) & (l1 >= tol) & (l2 >= tol) & (pr >= 0) & (pr < size)
+               & (pc >= 0) & (pc < size) & np.isfinite(det))
+        fi, oi = np.nonzero(hit)
+        pix = pr[fi, oi] * size + pc[fi, oi]
+        corners[pix] = faces[sl][fi]
+        weights[pix] = np.column_stack([l0[fi, oi], l1[fi, oi], l2[fi, oi]])
+        inside[pix] = True
     return Raster(size, half, corners, weights, inside)
 
 

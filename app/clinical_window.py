@@ -23,7 +23,7 @@ LAYOUTS = ("3d", "clinical")
 
 def build(window, grid: QWidget) -> QTabWidget:
     """The tabs holding today's four 3-D views and the clinical layout."""
-    window.clinical = ClinicalLayout()
+    window.clinical = ClinicalLayout(window.turns)
     window.clinical_data = None
     window.recon = None  # Reconstructor of the chosen reconstruction, when it is here
     window._error_pending = False

@@ -115,6 +115,7 @@ def test_clinical_layout_shows_four_maps_with_matching_bars(window, qtbot):
         assert (lo, hi) == (pytest.approx(np.nanmin(values)), pytest.approx(np.nanmax(values)))
     assert window.clinical.maps[2].title.startswith("(c) pachymetry")
     window.clinical.scale.setCurrentIndex(window.clinical.scale.findData("absolute 0.5"))
+    window.settle()  # each map is coloured in a turn of its own
     lo, hi, n = window.clinical.maps[0].clim
     assert (hi - lo) / n == pytest.approx(0.5)
     window.clinical_action.setChecked(False)
