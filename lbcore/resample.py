@@ -9,8 +9,9 @@ A reader returns one of three kinds of raw data:
   evaluated exactly at the lattice points.
 
 :func:`to_surface` resamples any of them onto the lattice of :func:`lbcore.mesh.disk_mesh`
-over a disc of radius ``aperture`` centred on the apex (or a given centre): a bicubic
-interpolating spline (C², ``scipy.interpolate.RectBivariateSpline``) on grids; on
+over a disc of radius ``aperture`` centred on the apex (or a given centre): on grids an
+interpolating spline (``scipy.interpolate.RectBivariateSpline``), biquintic (C⁴) for the
+elevation, whose curvature is estimated, bicubic (C²) for the other fields; on
 scattered points a moving least-squares cubic with a compactly supported C² (Wendland)
 weight of fixed radius (four median neighbour spacings), C² too and insensitive to the
 sliver triangles a Delaunay-based interpolant (Clough–Tocher) meets on scattered samples.
@@ -309,7 +310,15 @@ def _sample_grid(data: GridData, name: str, qx: np.ndarray, qy: np.ndarray,
                  box: tuple[slice, slice]) -> np.ndarray:
     rows, cols = box
     values = _fill(np.asarray(data.fields[name], dtype=float)[rows, cols])
-    spline = RectBivariateSpline(data.y[rows], data.x[cols], values, kx=3, ky=3, s=0)
+    # The elevation, whose curvature is estimated, by a quintic where the box allows (6
+    # samples a side): on a 0.1 mm device grid a cubic's own error in the second
+    # derivatives (0.13 % of K on test A) is larger than the estimator's on a fine mesh
+    # (0.05 %); a quintic's is not. The other fields are only shown and projected: a cubic,
+    # which rings less at steep features (0.01 µm instead of 0.015 µm of thickness).
+    quintic = name == ELEVATION
+    ky = 5 if quintic and values.shape[0] >= 6 else 3
+    kx = 5 if quintic and values.shape[1] >= 6 else 3
+    spline = RectBivariateSpline(data.y[rows], data.x[cols], values, kx=kx, ky=ky, s=0)
     return spline.ev(qy, qx)
 
 

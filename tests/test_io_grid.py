@@ -86,14 +86,21 @@ def test_xyz_columns_on_a_lattice_are_a_grid_else_points(tmp_path):
 
 
 def test_sample_grid_elevation():
+    # 0.02 µm inside; up to 0.1 µm on the rim, where the quintic's 6-node support reaches
+    # the filled band beyond the measured disc
     s = read_surface(sample_path("elevation_grid.csv"), grid=20)
-    np.testing.assert_allclose(s.vertices[:, 2], model_z(s.vertices[:, 0], s.vertices[:, 1]),
-                               atol=2e-5)
+    r = np.hypot(*s.xy.T)
+    err = np.abs(s.vertices[:, 2] - model_z(s.vertices[:, 0], s.vertices[:, 1]))
+    assert err[r < 0.9 * r.max()].max() < 2e-5 and err.max() < 1e-4
 
 
-def test_written_model_gives_the_model_paths_curvature_error(tmp_path):
-    """Test A at 0.1 mm as a device writes it, read back: K and H errors within 10 %."""
-    grid, snr = 40, 90.0
+@pytest.mark.parametrize("grid, snr", [(40, 90.0), (80, None)])
+def test_written_model_gives_the_model_paths_curvature_error(tmp_path, grid, snr):
+    """Test A at 0.1 mm as a device writes it, read back: K and H errors within 10 %.
+
+    The noise-free 20,081-vertex case is the hard one: the estimator's own error (0.05 % of
+    K) is below what a bicubic spline of the 0.1 mm grid leaves (0.18 %).
+    """
     f = write_grid(tmp_path / "a.csv", A, radius=5.8, half=6.0, digits=12)
     errors = {}
     for name in ("model", "file"):
@@ -103,7 +110,8 @@ def test_written_model_gives_the_model_paths_curvature_error(tmp_path):
         else:
             base = read_surface(f, grid=grid, aperture=5.0, centre=(0.0, 0.0))
             z = base.vertices[:, 2]
-            noise = np.random.default_rng(0).normal(0.0, 10 ** (-snr / 20), z.shape)
+            noise = (0.0 if snr is None else
+                     np.random.default_rng(0).normal(0.0, 10 ** (-snr / 20), z.shape))
             surf = model_surface(A, grid, snr_db=snr)
             np.testing.assert_allclose(base.vertices[:, :2], surf.vertices[:, :2], atol=1e-12)
             verts = base.vertices.copy()
