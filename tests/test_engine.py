@@ -25,8 +25,9 @@ def test_first_modes_arrive_before_the_full_basis():
     for partial in bases[:-1]:  # each partial basis is the start of the full one
         np.testing.assert_allclose(partial.values, bases[-1].values[:partial.k], rtol=1e-9)
         assert partial.max_residual <= 1e-6
+    # the clinical maps follow the curvature, the chosen reconstruction the final basis
     assert [kind for kind, _ in items if kind not in ("stage", "eigen", "progress")] == [
-        "surface", "curvature", "done"]
+        "surface", "curvature", "clinical", "reconstruction", "done"]
     # the engine projects each basis for the window: coordinates, fields, and the
     # reconstruction at the state's k
     surface = next(p for kind, p in items if kind == "surface")
