@@ -31,7 +31,6 @@ and from the thickness, so the cornea thins under the cone as a keratoconic one 
 
 from __future__ import annotations
 
-import io
 import logging
 import math
 from dataclasses import asdict, dataclass, replace
@@ -41,9 +40,8 @@ from typing import Any
 import numpy as np
 
 from ..analysis import Settings
-from ..atomic import atomic_write
 from ..model import PRESETS
-from .distances import distance_matrix, load_dna
+from .distances import distance_matrix, load_dna, save_png
 from .table import BatchFolder, read_table, write_json
 from .tasks import Task
 
@@ -311,11 +309,7 @@ def _plot_roc(path: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]],
     ax.set_ylim(-0.01, 1.01)
     ax.legend(loc="lower right", fontsize=8, frameon=False)
     ax.grid(alpha=0.25)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write(path, lambda f: f.write(buf.getvalue()), (".png",))
+    save_png(fig, path)
 
 
 def report_markdown(report: dict[str, Any]) -> str:

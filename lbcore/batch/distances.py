@@ -160,6 +160,13 @@ def _plot(path: Path, coords: np.ndarray, rows: list[dict[str, str]], colour: st
     ax.set_title(title, fontsize=10)
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.25)
+    save_png(fig, path)
+
+
+def save_png(fig, path: Path) -> None:
+    """Lay out a matplotlib figure, write it as a PNG (atomically) and close it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
