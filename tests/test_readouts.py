@@ -254,3 +254,29 @@ def test_kmax_is_not_pulled_up_by_noise():
     assert r[1][1] - r[0][1] > 1.0  # the noisy map's own maximum is far off
     assert abs(r[1][0] - r[0][0]) < 0.75 * (r[1][1] - r[0][1])  # Kmax lifted less
     assert abs(r[1][0] - r[0][0]) < 1.0
+
+
+def test_readouts_of_the_shipped_pentacam_sample_are_its_models():
+    from lbcore.curvature import estimate_curvature
+    from lbcore.io import read_surface
+    from lbcore.io.samples import SAMPLE_PARAMS, sample_path
+    from lbcore.readouts import maps_for, readouts
+    from lbcore.surface import model_surface
+
+    got = []
+    for surf in (read_surface(sample_path("pentacam/EXAMPLE_OD_ELE.CSV"), grid=80,
+                              aperture=5.0, centre=(0.0, 0.0)),
+                 model_surface(SAMPLE_PARAMS, 80)):
+        c = estimate_curvature(surf.vertices, surf.faces)
+        got.append(readouts(surf, c, maps_for(surf, c)))
+    file, model = got
+    for key in ("flat_d", "steep_d", "astig_d"):
+        assert file["sim_k"][key] == pytest.approx(model["sim_k"][key], abs=1e-3)
+    assert file["sim_k"]["axis_deg"] == pytest.approx(model["sim_k"]["axis_deg"], abs=1e-2)
+    assert file["kmax"]["d"] == pytest.approx(model["kmax"]["d"], abs=1e-3)
+    assert file["bfs"]["radius_mm"] == pytest.approx(model["bfs"]["radius_mm"], abs=1e-5)
+    assert file["bfs"]["rms_um"] == pytest.approx(model["bfs"]["rms_um"], abs=1e-3)
+    assert file["i_s_d"] == pytest.approx(model["i_s_d"], abs=1e-3)
+    assert file["q"] == pytest.approx(model["q"], abs=1e-4)
+    for key in ("apex_um", "min_um"):
+        assert file["pachymetry"][key] == pytest.approx(model["pachymetry"][key], abs=0.1)
