@@ -75,6 +75,7 @@ def test_a_folder_without_a_batch_is_refused(tmp_path):
         open_batch(tmp_path)
 
 
+@pytest.mark.slow
 def test_a_surface_chosen_in_the_batch_opens_in_the_views(qtbot, tmp_path):
     from app.state import ViewerState
     from app.window import MainWindow

@@ -42,6 +42,7 @@ def test_summary_when_neither_out_nor_json(capsys):
     assert "197 vertices" in text and "k = 10" in text
 
 
+@pytest.mark.slow
 def test_paper_density_and_distance_between_moved_copies(tmp_path):
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     common = ["analyze", "--density", "5025", "--k", "40", "--snr", "90"]
@@ -108,6 +109,7 @@ def test_convergence_table_and_json(capsys):
     assert rows[1]["area_error_pct"] < -1.0  # the staircase
 
 
+@pytest.mark.slow
 def test_distance_rejects_a_foreign_file(tmp_path):
     junk = tmp_path / "junk.npz"
     junk.write_text("not numpy")

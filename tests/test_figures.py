@@ -30,6 +30,7 @@ def small():
                          fig4_k=40)
 
 
+@pytest.mark.slow
 def test_figure_1_and_6(tmp_path, small):
     paths = make_figures("1", tmp_path, small) + make_figures("6", tmp_path, small)
     for p in paths:
@@ -44,6 +45,7 @@ def test_figure_1_and_6(tmp_path, small):
             assert d[pair][field] <= 1e-9
 
 
+@pytest.mark.slow
 def test_figure_2_table(tmp_path, small):
     make_figures("2", tmp_path, small)
     names = ["fig2.png"] + [f"fig2_{m}{e}.png" for m in ("edge", "rusinkiewicz", "jet")
@@ -61,6 +63,7 @@ def test_figure_2_table(tmp_path, small):
     assert float(clean[1]["gaussian_rel_rms"]) < float(clean[0]["gaussian_rel_rms"])
 
 
+@pytest.mark.slow
 def test_figure_3_error_falls_with_k(tmp_path, small):
     make_figures("3", tmp_path, small)
     not_blank(tmp_path / "fig3.png")
@@ -82,6 +85,7 @@ def test_figure_4_starts_at_zero_and_is_smooth(tmp_path, small):
         assert step.max() < 0.5 * d.max() + 1e-12
 
 
+@pytest.mark.slow
 def test_figure_5_and_cli(tmp_path, capsys):
     assert main(["figure", "5", "--out", str(tmp_path), "--grid", "10"]) == 0
     printed = capsys.readouterr().out.split()

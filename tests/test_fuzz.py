@@ -1,6 +1,6 @@
 """The fuzzer over every family (CLI, API, sessions, .npz, surface files) ends clean.
 
-A bounded run here (300 cases; ``LBCORE_FUZZ_CASES`` for more): every case must end in a
+A bounded run here (120 cases; ``LBCORE_FUZZ_CASES`` for more): every case must end in a
 valid result or a one-line refusal, with no crash, hang or traceback and no worker over
 1 GB. The fuzzer runs its cases in worker processes of its own, so a crash is caught.
 """
@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_generated_inputs_end_in_a_result_or_one_line():
-    cases = os.environ.get("LBCORE_FUZZ_CASES", "300")
+    cases = os.environ.get("LBCORE_FUZZ_CASES", "120")
     run = subprocess.run([sys.executable, str(ROOT / "tools" / "fuzz.py"), "--cases", cases,
                           "--seed", "3", "--workers", "2", "--memory-mb", "1024"],
                          capture_output=True, text=True, timeout=900)

@@ -138,6 +138,7 @@ def test_issue_cases_are_one_line_refusals(args, words):
     assert p.stdout == ""
 
 
+@pytest.mark.slow
 def test_translation_at_the_limit_keeps_the_answer(tmp_path):
     """The silently wrong case: the coordinates keep their precision up to the limit."""
     base = json.loads(run("analyze", "--grid", "12", "--k", "6", "--curvature", "igl",
@@ -220,6 +221,7 @@ def _limited(size):
     return pre
 
 
+@pytest.mark.slow
 def test_full_disk_gives_one_line_and_no_partial_npz(tmp_path):
     out = tmp_path / "a.npz"
     p = run("analyze", "--grid", "12", "--k", "20", "--out", str(out),
@@ -468,6 +470,7 @@ def test_cli_arguments_never_crash(tmp_path_factory, args):
         json.loads(p.stdout, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
 
 
+@pytest.mark.slow
 def test_figure_command_limits():
     for args, words in ((["--jobs", "1000"], "jobs = 1000"), (["--steps", "10**9"], "invalid int"),
                         (["--steps", "100000"], "steps = 100000"), (["--snr", "-5"], "snr = -5")):

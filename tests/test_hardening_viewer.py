@@ -77,6 +77,7 @@ def _viewer(*args, **kw):
                           timeout=300, env=ENV, cwd=ROOT, **kw)
 
 
+@pytest.mark.slow
 def test_lbviewer_refuses_bad_values_in_one_line(tmp_path):
     deep = tmp_path / "deep.json"
     deep.write_text("[" * 100_000)

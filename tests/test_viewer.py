@@ -244,6 +244,7 @@ def _shared_mappings() -> int:
         return sum("lbviewer-basis" in line for line in fh)
 
 
+@pytest.mark.slow
 def test_closing_while_computing_is_clean(qtbot):
     import gc
 

@@ -275,6 +275,7 @@ def test_edit_as_model_and_a_model_pinned_against_a_measured_surface(window, qtb
     assert window.controls.sliders["rx"].value() == pytest.approx(7.79, abs=2e-2)
 
 
+@pytest.mark.slow
 def test_lbviewer_with_a_bad_file_says_one_line(tmp_path):
     words = tmp_path / "words.csv"
     words.write_text("hello,world\n")
