@@ -3,19 +3,24 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import replace
 
 import numpy as np
 
 from ..analysis import analyze
+from ..atomic import strict_json
 from ..bases import TARGETS, BasisComparison, compare_bases
 from ..eigen import DEFAULT_SOLVER, SOLVERS
 from ..operators import BOUNDARY_CONDITIONS
 from ..zernike import CONVENTION, modes_for_order
-from .options import UsageError, add_surface_options, check_writable, settings_from_args
-from .readouts import add_curvature_options, strict_json
+from .options import (
+    UsageError,
+    add_curvature_options,
+    add_surface_options,
+    check_writable,
+    settings_from_args,
+)
 
 __all__ = ["register", "table_rows", "plot"]
 
@@ -117,7 +122,7 @@ def _compare(args: argparse.Namespace) -> int:
     if args.json:
         out = {"n_vertices": result.surface.n_vertices, "convention": CONVENTION,
                "lb": "B-orthogonal projection on phi_0..phi_{n-1}", **cmp.as_dict()}
-        json.dump(strict_json(out), sys.stdout, allow_nan=False)
+        sys.stdout.write(strict_json(out))
         sys.stdout.write("\n")
     else:
         print(f"{result.surface.n_vertices} vertices; {CONVENTION}; LB: B-orthogonal "

@@ -39,6 +39,7 @@ __all__ = [
     "parse_assignment",
     "curvature_option",
     "add_surface_options",
+    "add_curvature_options",
     "add_analysis_options",
     "settings_from_args",
     "surface_settings",
@@ -209,15 +210,20 @@ def add_surface_options(p: argparse.ArgumentParser) -> None:
                    help=f"uniform scale ({SETTING_LIMITS['scale'].range_text()})")
 
 
-def add_analysis_options(p: argparse.ArgumentParser, k: int = 100) -> None:
-    """The options of the analysis proper: modes, curvature estimator, boundary, solver."""
-    p.add_argument("--k", type=int, default=k, help=f"eigenpairs (default {k})")
+def add_curvature_options(p: argparse.ArgumentParser) -> None:
+    """The curvature estimator and its options (for commands that need no eigenpairs too)."""
     p.add_argument("--curvature", default="jet", choices=sorted(ESTIMATORS),
                    help="curvature estimator (default jet)")
     p.add_argument("--curvature-option", dest="curv_opts", action="append", default=[],
                    type=curvature_option, metavar="NAME=VALUE",
                    help="estimator option, e.g. rings=4 (jet: rings 1-12, degree 2-5, "
                    "width 0.25-10) or radius=5 (igl: 2-12)")
+
+
+def add_analysis_options(p: argparse.ArgumentParser, k: int = 100) -> None:
+    """The options of the analysis proper: modes, curvature estimator, boundary, solver."""
+    p.add_argument("--k", type=int, default=k, help=f"eigenpairs (default {k})")
+    add_curvature_options(p)
     p.add_argument("--boundary", default="neumann", choices=BOUNDARY_CONDITIONS)
     p.add_argument("--solver", default=DEFAULT_SOLVER, choices=SOLVERS,
                    help=f"eigensolver (default {DEFAULT_SOLVER})")

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 
 from ..analysis import build_surface
-from ..curvature import ESTIMATORS, estimate_curvature
+from ..atomic import strict_json
+from ..curvature import estimate_curvature
 from ..eigen import DEFAULT_SOLVER
 from ..readouts import (
     AXES,
@@ -18,29 +17,9 @@ from ..readouts import (
     clinical_maps,
     readouts,
 )
-from .options import add_surface_options, curvature_option, number, settings_from_args
+from .options import add_curvature_options, add_surface_options, number, settings_from_args
 
-__all__ = ["register", "strict_json"]
-
-
-def strict_json(value: object) -> object:
-    """``value`` with every non-finite float turned to ``None`` (strict JSON)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: strict_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [strict_json(v) for v in value]
-    return value
-
-
-def add_curvature_options(p: argparse.ArgumentParser) -> None:
-    """The curvature estimator and its options (no eigenpairs needed)."""
-    p.add_argument("--curvature", default="jet", choices=sorted(ESTIMATORS),
-                   help="curvature estimator (default jet)")
-    p.add_argument("--curvature-option", dest="curv_opts", action="append", default=[],
-                   type=curvature_option, metavar="NAME=VALUE",
-                   help="estimator option, e.g. rings=4 (jet)")
+__all__ = ["register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -87,7 +66,7 @@ def _readouts(args: argparse.Namespace) -> int:
                    args.bfs_radius)
     out = {"n_vertices": surf.n_vertices, "curvature_method": curv.method, **out}
     if args.json:
-        json.dump(strict_json(out), sys.stdout, allow_nan=False)
+        sys.stdout.write(strict_json(out))
         sys.stdout.write("\n")
         return 0
     sk, km, bfs, pa = out["sim_k"], out["kmax"], out["bfs"], out["pachymetry"]
