@@ -1,5 +1,6 @@
 """app/engine.py: the viewer's engine process turns lbcore's stages into messages."""
 
+import threading
 from dataclasses import replace
 
 import numpy as np
@@ -14,7 +15,25 @@ SMALL = ViewerState(grid=24, kmax=60, k=20)
 
 
 @pytest.mark.slow
-def test_first_modes_arrive_before_the_full_basis():
+def test_first_modes_arrive_before_the_full_basis(monkeypatch):
+    # A partial basis is handed over only while a higher slice is still running. On a
+    # loaded machine both slices can end together, so the higher slices here start only
+    # once the lowest has returned: the partial is then certain, not a matter of timing.
+    from lbcore.eigen import slicing
+
+    solve, lowest_done = slicing._solve_slice, threading.Event()
+
+    def in_order(*args, **kwargs):
+        lowest = args[11]
+        if not lowest:
+            assert lowest_done.wait(120)
+        try:
+            return solve(*args, **kwargs)
+        finally:
+            if lowest:
+                lowest_done.set()
+
+    monkeypatch.setattr(slicing, "_solve_slice", in_order)
     st = replace(SMALL, grid=40, kmax=150)
     items = [(kind, payload) for kind, _, payload in pipeline(Job(1, st))]
     bases = [payload[1] for kind, payload in items if kind == "eigen"]
