@@ -281,3 +281,59 @@ def test_a_full_disk_stops_the_run_and_keeps_what_is_done(tmp_path, monkeypatch)
     monkeypatch.setattr(BatchFolder, "write_result", real)
     s = run_batch(tasks, folder, workers=1, resume=True)
     assert (s.done, s.skipped, s.failed) == (2, 2, 0)
+
+
+_REFAULTS = r"""
+import resource, sys
+import numpy as np
+from lbcore.batch.heap import keep_large_arrays_on_heap
+
+
+def refaults(mib=16):
+    # page faults of the third 16 MiB array: none once the heap keeps such arrays
+    for _ in range(2):
+        a = np.ones(mib << 17)
+        del a
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    a = np.ones(mib << 17)
+    del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+
+
+if sys.argv[1] == "fix":
+    assert keep_large_arrays_on_heap()
+print(refaults())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc tunables")
+def test_heap_thresholds_stop_a_dask_like_process_refaulting_its_arrays():
+    def faults(mode, **env):
+        out = subprocess.run([PY, "-c", _REFAULTS, mode], capture_output=True, text=True,
+                             check=True, env={**os.environ, **env})
+        return int(out.stdout.split()[-1])
+
+    pages = (16 << 20) // os.sysconf("SC_PAGE_SIZE")
+    # as a Dask nanny starts its workers: every 16 MiB array is mapped and faulted afresh
+    assert faults("plain", MALLOC_TRIM_THRESHOLD_="65536") > pages // 20
+    assert faults("fix", MALLOC_TRIM_THRESHOLD_="65536") < pages // 100
+    assert faults("plain") < pages // 100  # a plain process, where nothing is changed
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc tunables")
+def test_batch_workers_get_the_heap_plugin():
+    from lbcore.batch.runner import _client
+
+    namespace: dict = {}
+    exec(_REFAULTS.split("\nif sys.argv")[0], namespace)
+    client, cluster = _client(1, None)
+    try:
+        env = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+        assert list(env.values()) == ["65536"]  # Dask's nanny set the tunable...
+        faults = client.run(namespace["refaults"])
+        pages = (16 << 20) // os.sysconf("SC_PAGE_SIZE")
+        assert all(f < pages // 100 for f in faults.values())  # ...and the plugin undid it
+    finally:
+        client.close()
+        cluster.close()

@@ -153,15 +153,22 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
                      "distributed.worker", "distributed.core", "distributed.http.proxy"):
             logging.getLogger(name).setLevel(logging.WARNING)
 
+    from .heap import HeapPlugin
+
     if scheduler:
         try:
-            return Client(scheduler, timeout="10s", set_as_default=False), None
+            client = Client(scheduler, timeout="10s", set_as_default=False)
         except (OSError, TimeoutError) as exc:
             raise ValueError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-    n = workers or local_workers()
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
-    return Client(cluster, set_as_default=False), cluster
+        cluster = None
+    else:
+        cluster = LocalCluster(n_workers=workers or local_workers(), threads_per_worker=1,
+                               processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR)
+        client = Client(cluster, set_as_default=False)
+    # the same heap as a plain process on every worker, now and joining later
+    client.register_plugin(HeapPlugin(), name=HeapPlugin.name)
+    return client, cluster
 
 
 def run_batch(
