@@ -1,6 +1,6 @@
 """Batch throughput, Dask's overhead, memory per worker, and how the pipeline grows.
 
-    python benchmarks/batch.py throughput [--surfaces 12]
+    python benchmarks/batch.py throughput [--surfaces 12] [--rounds 2]
     python benchmarks/batch.py growth [--grids 40,80,120,240] [--k 300]
     python benchmarks/batch.py browse [--surfaces 10000]
 
@@ -51,30 +51,63 @@ class Quiet:
         pass
 
 
-def throughput(n: int) -> None:
+def plain_loop(ts: list[Task], folder: BatchFolder) -> float:
+    """Seconds for the tasks one after another in this process, results written as
+    a batch writes them."""
+    t0 = time.perf_counter()
+    rows = []
+    for t in ts:
+        outcome = run_task(t)
+        assert outcome.ok
+        folder.write_result(outcome.key, outcome.arrays)
+        folder.write_row(outcome.key, outcome.row)
+        rows.append(outcome.row)
+    folder.write_table(rows)
+    return time.perf_counter() - t0
+
+
+def warmed_worker(ts: list[Task], folder: BatchFolder):
+    """The batch on one single-threaded Dask worker that has run a task already.
+
+    The plain loop is timed after a first task too (the imports, the compiled jet
+    kernel), so both sides do the same work; the worker's start is in the cluster's.
+    """
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None, silence_logs=50) as cluster:
+        with Client(cluster) as client:
+            client.submit(run_task, tasks(1, 10, 5)[0], pure=False).result()
+        return run_batch(ts, folder, scheduler=cluster.scheduler_address, progress=Quiet)
+
+
+def throughput(n: int, rounds: int) -> None:
     rows = []
     for grid, k in ((80, 300), (40, 100)):
         ts = tasks(n, grid, k)
         run_task(ts[0])  # numba's kernel and the imports, once
-        t0 = time.perf_counter()
-        for t in ts:
-            assert run_task(t).ok
-        loop = time.perf_counter() - t0
+        loops, ones = [], []
         with tempfile.TemporaryDirectory() as d:
-            one = run_batch(ts, BatchFolder(Path(d) / "one"), workers=1, progress=Quiet)
+            # the loop and one Dask worker take turns, so that a change in the machine's
+            # load falls on both; the best of each is compared
+            for r in range(rounds):
+                loops.append(plain_loop(ts, BatchFolder(Path(d) / f"loop{r}")))
+                ones.append(warmed_worker(ts, BatchFolder(Path(d) / f"one{r}")))
             many = run_batch(ts, BatchFolder(Path(d) / "many"), progress=Quiet)
             peak = max(json.loads(p.read_text()).get("worker_peak_rss_mb") or 0
                        for p in (Path(d) / "many" / "rows").glob("*.json"))
-        rows.append((grid, k, n, loop, one, many, peak))
-    print(f"{local_workers()} workers on this machine; {n} surfaces each run; Dask times are "
+        one = min(ones, key=lambda b: b.compute_seconds)
+        rows.append((grid, k, n, min(loops), one, many, peak))
+    print(f"{local_workers()} workers on this machine; {n} surfaces each run; the loop and "
+          f"one warmed Dask worker take turns, best of {rounds} each; the 2-worker times are "
           "the whole run (cluster start and stop included) / from the first task to the "
           "last result\n")
-    print("| mesh × modes | plain loop, 1 thread | Dask, 1 worker (overhead) | "
+    print("| mesh × modes | plain loop, 1 thread | Dask, 1 warmed worker (overhead) | "
           f"Dask, {local_workers()} workers | surfaces / min | peak RSS a worker |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for grid, k, count, loop, one, many, peak in rows:
         verts = {40: "5,025", 80: "20,081", 120: "45,225"}.get(grid, str(grid))
-        print(f"| {verts} × {k} | {loop:.1f} s | {one.seconds:.1f} / {one.compute_seconds:.1f} s "
+        print(f"| {verts} × {k} | {loop:.2f} s | {one.compute_seconds:.2f} s "
               f"({100 * (one.compute_seconds / loop - 1):+.0f} %) | {many.seconds:.1f} / "
               f"{many.compute_seconds:.1f} s | {60 * count / many.seconds:.1f} | "
               f"{peak:.0f} MiB |")
@@ -156,6 +189,8 @@ def main() -> None:
     sub = p.add_subparsers(dest="what", required=True)
     a = sub.add_parser("throughput")
     a.add_argument("--surfaces", type=int, default=12)
+    a.add_argument("--rounds", type=int, default=2,
+                   help="turns of the plain loop and one Dask worker")
     b = sub.add_parser("growth")
     b.add_argument("--grids", default="40,80,120,240")
     b.add_argument("--k", type=int, default=300)
@@ -166,7 +201,7 @@ def main() -> None:
     args = p.parse_args()
     if args.what == "throughput":
         with threadpool_limits(1):
-            throughput(args.surfaces)
+            throughput(args.surfaces, args.rounds)
     elif args.what == "growth":
         growth([int(g) for g in args.grids.split(",")], args.k,
                tuple(int(t) for t in args.threads.split(",")))
