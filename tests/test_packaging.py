@@ -25,3 +25,29 @@ def test_resources_are_package_data():
     for path in shipped:
         assert any(path.match(pattern) for pattern in patterns), path.name
         assert resources.files("resources").joinpath(path.name).is_file()
+
+
+def _relative_links(markdown: str) -> list[str]:
+    """Targets of the Markdown links and images in a text that point into the repository."""
+    import re
+
+    targets = re.findall(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)", markdown)
+    return [t for t in targets if not re.match(r"[a-z][a-z0-9+.-]*:", t) and not t.startswith("#")]
+
+
+def test_relative_links_in_the_documents_resolve():
+    documents = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").glob("*.md"))]
+    assert len(documents) > 2
+    broken = []
+    for document in documents:
+        links = _relative_links(document.read_text(encoding="utf-8"))
+        for link in links:
+            path = (document.parent / link.split("#", 1)[0]).resolve()
+            if not path.exists():
+                broken.append(f"{document.relative_to(ROOT)}: {link}")
+    assert not broken, broken
+
+
+def test_the_link_check_sees_broken_links():
+    links = _relative_links("![a](docs/x.png) [b](../y.md#z) [c](https://e.org) [d](#top)")
+    assert links == ["docs/x.png", "../y.md#z"]
