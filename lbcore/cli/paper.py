@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.set_defaults(run=_figure)
 
     t = sub.add_parser("curvature-table",
-                       help="accuracy of every curvature estimator on test A (README table)")
+                       help="accuracy of every curvature estimator on test A (docs/accuracy.md)")
     t.add_argument("--grids", default="40,80,120", help="lattice sizes (default: the paper's)")
     t.add_argument("--snrs", default="clean,90,80,70", help="noise levels in dB, or 'clean'")
     t.add_argument("--seed", type=int, default=0)

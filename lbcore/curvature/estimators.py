@@ -575,7 +575,7 @@ def auto_rings(vertices: np.ndarray, faces: np.ndarray, noise: float | None = No
     best radius is ``ρ ∝ (σ h)^{1/6}``, so ``rings = ρ / h ∝ σ^{1/6} h^{−5/6}``.
     Written without units, ``rings = c (σ/h̄)^{1/6} (√area / h̄)^{2/3}``, which is
     unchanged by rigid motion and scaling; ``c`` is set so that test A at 20,081
-    vertices and 90 dB gets 5 rings, its best (the README's table). Clamped to 2–12.
+    vertices and 90 dB gets 5 rings, its best (docs/accuracy.md). Clamped to 2–12.
     """
     edges = _edges(faces) if edges is None else edges
     hbar = _mean_edge_length(vertices, faces, edges)

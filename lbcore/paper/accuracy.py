@@ -1,6 +1,6 @@
 """Accuracy of the curvature estimators against the model's exact curvature.
 
-The table of the README: relative RMS error of K and H over r < 4.5 mm on
+The table of docs/accuracy.md: relative RMS error of K and H over r < 4.5 mm on
 test A, for every density × noise level × estimator.
 """
 
