@@ -35,19 +35,31 @@ def _relative_links(markdown: str) -> list[str]:
     return [t for t in targets if not re.match(r"[a-z][a-z0-9+.-]*:", t) and not t.startswith("#")]
 
 
+def _anchors(markdown: str) -> set[str]:
+    """The anchors GitHub gives a document's headings (lower case, punctuation dropped)."""
+    import re
+
+    headings = re.findall(r"^#+\s+(.+?)\s*$", markdown, flags=re.MULTILINE)
+    return {re.sub(r"[^\w\- ]", "", h.lower()).replace(" ", "-") for h in headings}
+
+
 def test_relative_links_in_the_documents_resolve():
     documents = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").glob("*.md"))]
     assert len(documents) > 2
     broken = []
     for document in documents:
-        links = _relative_links(document.read_text(encoding="utf-8"))
-        for link in links:
-            path = (document.parent / link.split("#", 1)[0]).resolve()
+        for link in _relative_links(document.read_text(encoding="utf-8")):
+            target, _, anchor = link.partition("#")
+            path = (document.parent / target).resolve()
             if not path.exists():
                 broken.append(f"{document.relative_to(ROOT)}: {link}")
+            elif anchor and anchor not in _anchors(path.read_text(encoding="utf-8")):
+                broken.append(f"{document.relative_to(ROOT)}: {link} (no such heading)")
     assert not broken, broken
 
 
 def test_the_link_check_sees_broken_links():
     links = _relative_links("![a](docs/x.png) [b](../y.md#z) [c](https://e.org) [d](#top)")
     assert links == ["docs/x.png", "../y.md#z"]
+    assert _anchors("# Top\n## The bump's sign (model)\ntext # not a heading") == {
+        "top", "the-bumps-sign-model"}
