@@ -67,3 +67,28 @@ def test_negative_values_that_are_wrong_get_one_line(capsys):
 def test_an_unknown_option_is_still_an_option(capsys):
     assert _status(["analyze", "--grid", "8", "-x"]) == 2
     assert "unrecognized arguments: -x" in capsys.readouterr().err
+
+
+def test_every_viewer_preset_name_is_a_cli_preset_and_moves_as_in_the_viewer():
+    from app.state import VIEWER_PRESETS
+    from lbcore.cli.options import surface_settings
+
+    def settings(*tokens):
+        return surface_settings(build_parser().parse_args(["analyze", "--grid", "8", *tokens]))
+
+    for name in VIEWER_PRESETS:
+        settings("--preset", name)  # every name the viewer offers parses
+    b = settings("--preset", "fig6-B")
+    assert (b.rotate, b.translate, b.scale) == ((45.0, 0.0, 0.0), (0.4, 0.0, 0.0), 1.0)
+    assert settings("--preset", "fig6-C").scale == 1.005
+    # an explicit option wins over the preset's motion, the rest of the motion stays
+    mixed = settings("--preset", "fig6-B", "--rotate", "0,0,10")
+    assert (mixed.rotate, mixed.translate) == ((0.0, 0.0, 10.0), (0.4, 0.0, 0.0))
+    plain = settings()
+    assert (plain.rotate, plain.translate, plain.scale) == ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0)
+
+
+def test_a_preset_with_an_input_file_is_one_line(tmp_path, capsys):
+    assert _status(["analyze", "--input", str(tmp_path / "x.csv"), "--preset", "fig5-A"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--preset" in err

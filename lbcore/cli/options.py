@@ -22,7 +22,7 @@ from ..io import FORMATS, READERS
 from ..io.grid import UNIT_SCALE
 from ..limits import SETTING_LIMITS, limits_table
 from ..mesh import DEFAULT_RIM, DENSITIES, RIMS, grid_for_density
-from ..model import PARAM_NAMES, PRESETS
+from ..model import PARAM_NAMES, PRESET_INFO
 from ..operators import BOUNDARY_CONDITIONS
 
 __all__ = [
@@ -185,8 +185,9 @@ def input_from_args(args: argparse.Namespace) -> InputSpec | None:
 def add_surface_options(p: argparse.ArgumentParser) -> None:
     """The options that make the surface: a file, or model parameters; mesh, noise, motion."""
     add_input_options(p)
-    p.add_argument("--preset", default="A", choices=sorted(PRESETS),
-                   help="parameter preset of the model")
+    p.add_argument("--preset", default="A", choices=list(PRESET_INFO),
+                   help="a named surface, as the viewer names it (fig6-B and fig6-C move "
+                        "or scale test A unless --rotate, --translate or --scale is given)")
     p.add_argument("--set", dest="sets", action="append", type=parse_assignment, default=[],
                    metavar="NAME=VALUE",
                    help=f"change a parameter ({', '.join(PARAM_NAMES)}; ranges below)")
@@ -202,11 +203,12 @@ def add_surface_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--snr-mode", default="default", choices=["default", "measured"])
     p.add_argument("--seed", type=int, default=0, help="noise and start-vector seed "
                    f"({SETTING_LIMITS['seed'].range_text()})")
-    p.add_argument("--rotate", type=triple, default=(0.0, 0.0, 0.0), metavar="RX,RY,RZ",
+    # None: the preset's motion (none but for fig6-B and fig6-C)
+    p.add_argument("--rotate", type=triple, default=None, metavar="RX,RY,RZ",
                    help="Euler angles in degrees (about x, then y, then z; each ±360)")
-    p.add_argument("--translate", type=triple, default=(0.0, 0.0, 0.0), metavar="TX,TY,TZ",
+    p.add_argument("--translate", type=triple, default=None, metavar="TX,TY,TZ",
                    help="translation, mm (each ±1000 × aperture × scale)")
-    p.add_argument("--scale", type=number, default=1.0, metavar="V",
+    p.add_argument("--scale", type=number, default=None, metavar="V",
                    help=f"uniform scale ({SETTING_LIMITS['scale'].range_text()})")
 
 
@@ -234,7 +236,10 @@ def surface_settings(args: argparse.Namespace) -> Settings:
     source = input_from_args(args)
     if source is not None and args.sets:
         raise UsageError("--set changes the model; it does not apply to --input")
-    params = PRESETS[args.preset]
+    preset = PRESET_INFO[args.preset]
+    if source is not None and args.preset != "A":
+        raise UsageError("--preset names a model surface; it does not apply to --input")
+    params = preset.params
     if args.sets:
         params = params.with_values(**dict(args.sets))
     if args.density is not None:
@@ -244,8 +249,10 @@ def surface_settings(args: argparse.Namespace) -> Settings:
     else:
         grid = 80
     return Settings(params=params, grid=grid, rim=args.rim, snr_db=args.snr, snr_mode=args.snr_mode,
-                    seed=args.seed, rotate=args.rotate, translate=args.translate,
-                    scale=args.scale, input=source)
+                    seed=args.seed,
+                    rotate=preset.rotate if args.rotate is None else args.rotate,
+                    translate=preset.translate if args.translate is None else args.translate,
+                    scale=preset.scale if args.scale is None else args.scale, input=source)
 
 
 def settings_from_args(args: argparse.Namespace) -> Settings:
