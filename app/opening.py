@@ -13,13 +13,14 @@ with the fitted values.
 from __future__ import annotations
 
 import logging
+import threading
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QEvent, QObject, Qt
+from PySide6.QtCore import QEvent, QObject, Qt, Signal
 from PySide6.QtGui import QAction, QKeySequence
-from PySide6.QtWidgets import QApplication, QFileDialog, QLabel
+from PySide6.QtWidgets import QFileDialog, QLabel
 
 from lbcore.io import READERS, read_raw
 from lbcore.resample import FunctionData, GridData, PointData, complete_radius
@@ -110,6 +111,9 @@ class Opener(QObject):
     window : MainWindow
     """
 
+    #: A fit made off the GUI thread: (the surface it is of, the fit or a message, pin).
+    _fitted = Signal(object, object, bool)
+
     def __init__(self, window) -> None:
         super().__init__(window)
         self.w = window
@@ -124,6 +128,8 @@ class Opener(QObject):
         self.raw = None  # the reader's result for the input shown
         self.fit = None  # the last fit, of the surface it was made from
         self._fit_of = None
+        self.fitting = False  # a fit is on its way (the buttons wait for it)
+        self._fitted.connect(self._fit_arrived, Qt.ConnectionType.QueuedConnection)
         self._good: ViewerState | None = None  # the state before an open still on its way
         self._model_noise = (self.w.base.noise, self.w.base.snr_db)
         self.action = QAction("Open &surface…", window)
@@ -298,38 +304,74 @@ class Opener(QObject):
 
     # -- back to the model ------------------------------------------------------------
     def fitted(self):
-        """The biconic with bump fitted to the measured surface shown (cached per surface).
+        """The biconic with bump fitted to the measured surface shown, if made already.
+
+        Returns
+        -------
+        BiconicFit or None
+            None while no fit of the surface shown exists (:meth:`to_model` makes one).
 
         Raises
         ------
         ValueError
             If no measured surface is shown.
         """
-        from lbcore.fit import fit_biconic
-
         surf = self.w.surface
         if not self.measured or surf is None or self.w.shown is None \
                 or self.w.shown.input is None:
             raise ValueError("no measured surface is shown yet")
-        if self._fit_of is not surf:
-            self.w.statusBar().showMessage("fitting Eq. (8) with the bump…")
-            QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
-            try:
-                self.fit = fit_biconic(surf.vertices, bump=True)
-            except (ArithmeticError, np.linalg.LinAlgError, RuntimeError) as exc:
-                raise ValueError(f"the model could not be fitted: {exc}") from None
-            finally:
-                QApplication.restoreOverrideCursor()
-            self._fit_of = surf
-        return self.fit
+        return self.fit if self._fit_of is surf else None
 
     def to_model(self, pin: bool) -> None:
-        """Show the model with the fitted values (*Fit model* pins the surface first)."""
+        """Show the model with the fitted values (*Fit model* pins the surface first).
+
+        The fit (1–2 s on a dense surface) runs on a thread of its own; the window stays
+        live, and the model comes when it is done, unless another surface is shown by then.
+        """
+        if self.fitting:
+            return
         try:
             fit = self.fitted()
         except ValueError as exc:
             self.say(str(exc))
             return
+        if fit is not None:
+            self._show_fit(fit, pin)
+            return
+        surf = self.w.surface
+        self.fitting = True
+        self.panel.setEnabled(False)
+        self.w.statusBar().showMessage("fitting Eq. (8) with the bump…")
+        threading.Thread(target=self._fit_in_background, args=(surf, pin), daemon=True,
+                         name="lbviewer-fit").start()
+
+    def _fit_in_background(self, surf: Surface, pin: bool) -> None:
+        from lbcore.fit import fit_biconic
+
+        try:
+            outcome = fit_biconic(surf.vertices, bump=True)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError, RuntimeError) as exc:
+            outcome = f"the model could not be fitted: {exc}"
+        try:
+            self._fitted.emit(surf, outcome, pin)
+        except RuntimeError:  # the window closed meanwhile: nobody to tell
+            log.debug("fit finished after the window closed")
+
+    def _fit_arrived(self, surf: Surface, outcome, pin: bool) -> None:
+        self.fitting = False
+        self.panel.setEnabled(True)
+        if isinstance(outcome, str):
+            self.say(outcome)
+            self.w.statusBar().clearMessage()
+            return
+        self.fit, self._fit_of = outcome, surf
+        if surf is not self.w.surface or not self.measured:
+            self.w.statusBar().clearMessage()  # another surface came meanwhile: kept for later
+            return
+        self._show_fit(outcome, pin)
+
+    def _show_fit(self, fit, pin: bool) -> None:
+        """Put a fit into the model's sliders and show the model."""
         values = {"rx": fit.rx, "ry": fit.ry, "qx": fit.qx, "qy": fit.qy,
                   **{k: fit.bump[k] for k in _BUMP}}
         outside = []

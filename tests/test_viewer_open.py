@@ -309,3 +309,27 @@ def test_a_file_named_after_the_patient_shows_the_masked_name(window, qtbot, tmp
     assert "_OD_ELE.CSV" in window.opener.panel.file.text()
     for word in PATIENT_WORDS:
         assert word not in text
+
+
+def test_the_fit_runs_off_the_gui_thread_and_a_newer_surface_wins(window, qtbot):
+    import threading
+
+    open_and_wait(window, qtbot, PENTACAM)
+    pentacam = window.surface
+    window.opener.panel.fit.click()
+    # the click returns before the fit: it runs on its thread, and the buttons wait for it
+    assert window.opener.fitting and not window.opener.panel.isEnabled()
+    assert any(t.name == "lbviewer-fit" for t in threading.enumerate())
+    assert window.shown.input is not None  # the measured surface is still the one shown
+    window.opener.panel.fit.click()  # a second click while fitting does nothing
+    assert sum(t.name == "lbviewer-fit" for t in threading.enumerate()) == 1
+    qtbot.waitUntil(lambda: not window.opener.fitting, timeout=60_000)
+    assert window.opener._fit_of is pentacam and window.opener.fit.rms < 1e-3
+    # a fit that arrives for a surface no longer shown changes nothing on screen
+    qtbot.waitUntil(lambda: window.shown is not None and window.shown.input is None,
+                    timeout=120_000)
+    open_and_wait(window, qtbot, GRID)
+    grid = window.surface
+    window.opener._fit_arrived(pentacam, window.opener.fit, True)
+    assert window.surface is grid and window.shown.input is not None
+    assert window.opener.panel.isVisible() and window.opener.panel.isEnabled()
