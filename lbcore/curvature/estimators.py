@@ -42,7 +42,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..limits import check_curvature_options, check_mesh, max_rings
 from ..mesh import edges_of
@@ -240,6 +239,26 @@ def _mean_edge_length(vertices: np.ndarray, faces: np.ndarray,
     return float(np.linalg.norm(vertices[e[:, 1]] - vertices[e[:, 0]], axis=1).mean())
 
 
+def _adjacency(faces: np.ndarray, n_vertices: int,
+               edges: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The vertex adjacency in CSR form, ``(indptr (n + 1,), indices (2 · n_edges,))``.
+
+    Each edge in both of its rows, no self loops; remembered for the last few meshes
+    (as one read-only array, ``indptr`` then ``indices``).
+    """
+    def make() -> np.ndarray:
+        e = edges_of(faces) if edges is None else edges
+        src = np.concatenate([e[:, 0], e[:, 1]])
+        dst = np.concatenate([e[:, 1], e[:, 0]])
+        order = np.argsort(src, kind="stable")
+        indptr = np.zeros(n_vertices + 1, dtype=np.int64)
+        np.cumsum(np.bincount(src, minlength=n_vertices), out=indptr[1:])
+        return np.concatenate([indptr, dst[order]]).astype(np.int64)
+
+    both = _topology(faces, "adjacency", make, n_vertices)
+    return both[:n_vertices + 1], both[n_vertices + 1:]
+
+
 def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int,
                         edges: np.ndarray | None = None) -> np.ndarray:
     """Vertices within ``rings`` edges of each vertex, padded with -1.
@@ -256,27 +275,21 @@ def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int,
     Returns
     -------
     ndarray, shape (n_vertices, m_max), int64
-        Row ``i`` holds ``i`` itself and its neighbours, then -1 padding.
+        Row ``i`` holds ``i`` itself and its neighbours in ascending order, then -1
+        padding.
+
+    Notes
+    -----
+    A breadth-first search from each vertex, compiled
+    (:func:`lbcore.curvature.jet_kernel.ring_table`): the non-zero pattern of
+    ``(I + adjacency)^rings``, row by row.
     """
     if rings < 1:
         raise ValueError(f"rings must be >= 1, got {rings}")
-    e = edges_of(faces) if edges is None else edges
-    ones = np.ones(len(e), dtype=np.int8)
-    adj = sp.coo_matrix((ones, (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
-    adj = (adj + adj.T + sp.identity(n_vertices, dtype=np.int8, format="coo")).tocsr()
-    adj.data[:] = 1
-    reach = adj
-    for _ in range(rings - 1):
-        reach = reach @ adj
-        reach.data[:] = 1
-    reach = reach.tocsr()
-    reach.sort_indices()
-    counts = np.diff(reach.indptr)
-    out = -np.ones((n_vertices, int(counts.max())), dtype=np.int64)
-    row = np.repeat(np.arange(n_vertices), counts)
-    col = np.arange(reach.nnz) - reach.indptr[row]
-    out[row, col] = reach.indices
-    return out
+    from .jet_kernel import ring_table  # numba: imported (0.2 s) when first needed
+
+    indptr, indices = _adjacency(faces, n_vertices, edges)
+    return ring_table(indptr, indices, int(rings))
 
 
 def edge_curvature(vertices: np.ndarray, faces: np.ndarray) -> CurvatureEstimate:
@@ -391,8 +404,6 @@ def _normal_equations(u: np.ndarray, v: np.ndarray, w: np.ndarray, weight: np.nd
     return gram, height[:, a, c][:, :, None]
 
 
-
-
 def _fit_jets(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -412,7 +423,10 @@ def _fit_jets(
     the mesh's edges; ``chunk`` vertices are fitted at a time (default: by the
     neighbourhood size). The weighted fits run in :mod:`lbcore.curvature.jet_kernel` unless
     ``compiled`` is False (numpy's batched version, the reference the kernel is
-    tested against; the unweighted fits, which also give residuals, always do).
+    tested against; the unweighted fits, which also give residuals, always do). Without
+    ``nbr`` the compiled fits find each neighbourhood as they go (no table: the same
+    points in the same order as the table's, the same derivatives bit for bit); the
+    numpy ones use the remembered table of :func:`ring_neighbourhoods`.
 
     Returns
     -------
@@ -430,20 +444,25 @@ def _fit_jets(
         raise ValueError(f"width must be > 0, got {width}")
     edges = _edges(faces) if edges is None else edges
     scale = rings * _mean_edge_length(vertices, faces, edges)
-    if nbr is None:
+    compiled = compiled and width is not None
+    # The compiled fits gather each neighbourhood themselves, unless one is given.
+    gather = compiled and nbr is None
+    if nbr is None and not gather:
         nbr = _neighbourhoods(faces, len(vertices), rings)
     at = np.arange(len(vertices)) if at is None else np.asarray(at)
     n = len(at)
-    compiled = compiled and width is not None
     # Vertices fitted at a time: numpy's (9, chunk, m) temporaries stay in the cache
     # (chunks of 2,048 at 20,081 vertices took 1.3× as long, 45,225: 1.6×); the
     # kernel has none, its chunks only share the vertices among the threads.
     if compiled:
-        from .jet_kernel import weighted_jets  # numba: imported (0.2 s) when first needed
+        from .jet_kernel import ring_jets, weighted_jets  # numba: imported (0.2 s) when needed
 
         chunk = int(chunk or max(256, -(-n // (8 * _WORKERS))))
     else:
         chunk = int(chunk or max(128, 32768 // nbr.shape[1]))
+    counts = np.empty(n, dtype=np.int64)
+    if gather:
+        indptr, indices = _adjacency(faces, len(vertices), edges)
     normals = vertex_normals(vertices, faces)
     towards = _first_neighbour_direction(vertices, faces, edges)
     p_count = (degree + 1) * (degree + 2) // 2
@@ -458,14 +477,22 @@ def _fit_jets(
     def fit_compiled(start: int) -> None:
         sel = at[start:start + chunk]
         e1, e2 = _tangent_frames(normals[sel], towards[sel])
-        derivs[start:start + len(sel)] = weighted_jets(
-            xyz, nbr, sel, normals, e1, e2, scale, width * scale, _EXPONENTS[degree], _RIDGE)
+        sl = slice(start, start + len(sel))
+        if gather:
+            derivs[sl], counts[sl] = ring_jets(xyz, indptr, indices, rings, sel, normals, e1,
+                                               e2, scale, width * scale, _EXPONENTS[degree],
+                                               _RIDGE)
+            return
+        derivs[sl] = weighted_jets(xyz, nbr, sel, normals, e1, e2, scale, width * scale,
+                                   _EXPONENTS[degree], _RIDGE)
+        counts[sl] = np.count_nonzero(nbr[sel] >= 0, axis=1)
 
     def fit(start: int) -> None:
         sel = at[start:start + chunk]
         sl = slice(start, start + len(sel))
         idx = nbr[sel]
         valid = idx >= 0
+        counts[sl] = valid.sum(axis=1)
         take = np.where(valid, idx, sel[:, None])  # padding: the vertex itself, d = 0
         d = [c[take] - c[sel][:, None] for c in xyz]
         if width is None:
@@ -515,7 +542,7 @@ def _fit_jets(
     else:
         for start in starts:
             work(start)
-    return derivs, noise_var, (nbr[at] >= 0).sum(axis=1)
+    return derivs, noise_var, counts
 
 
 def _graph_curvature(derivs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

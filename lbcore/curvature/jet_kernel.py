@@ -9,6 +9,12 @@ equations (the same moments, the same ridge, LU with partial pivoting as LAPACK'
 ``gesv``), summed in another order (``fastmath`` lets the sums run in SIMD lanes),
 so the derivatives agree with numpy's to ~1e-12 relative.
 
+The neighbourhoods themselves are gathered here too, breadth first over the mesh's
+adjacency as each vertex is fitted (:func:`ring_jets`), or as a table
+(:func:`ring_table`, what :func:`lbcore.curvature.ring_neighbourhoods` returns): at
+180,917 vertices and 10 rings scipy's sparse matrix powers took 9 s and their table
+480 MB, three times as long as the fits; the search costs a tenth of a fit.
+
 Compiled on first use and cached next to this file (``cache=True``): a few seconds
 once per installation, ~0.1 s to load in a new process.
 """
@@ -22,19 +28,81 @@ import numpy as np
 
 from .monomials import EXPONENTS, RIDGE
 
-__all__ = ["warm_up", "weighted_jets"]
+__all__ = ["ring_jets", "ring_table", "warm_up", "weighted_jets"]
+
+
+@nb.njit(nogil=True, cache=True, fastmath=True)
+def _fit_one(x, y, z, ids, i, j, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c,
+             ridge_rel, damped, out, wu, vp, uu, vv, hw, mom, gram, rhs, diag
+             ):  # pragma: no cover - compiled; tested through weighted_jets and ring_jets
+    """The fit at vertex ``i`` (row ``j`` of ``e1, e2, out``) over the vertices ``ids``.
+
+    ``ids`` may hold -1 entries (padding), which are skipped; the rest are used in
+    their order. ``wu … diag`` are work arrays.
+    """
+    p = exp_a.shape[0]
+    q = wu.shape[0]
+    cnt = 0
+    for k in range(ids.shape[0]):
+        idx = ids[k]
+        if idx < 0:
+            continue
+        dx = x[idx] - x[i]
+        dy = y[idx] - y[i]
+        dz = z[idx] - z[i]
+        wu[0, cnt] = np.exp(-(dx * dx + dy * dy + dz * dz) * inv_two_s2)
+        uu[cnt] = (dx * e1[j, 0] + dy * e1[j, 1] + dz * e1[j, 2]) * inv_scale
+        vv[cnt] = (dx * e2[j, 0] + dy * e2[j, 1] + dz * e2[j, 2]) * inv_scale
+        hw[cnt] = (dx * normals[i, 0] + dy * normals[i, 1] + dz * normals[i, 2]) * inv_scale
+        cnt += 1
+    # The powers a row at a time (contiguous, in SIMD lanes; a point at a time, the
+    # stores to nine rows took as long as everything else).
+    for k in range(cnt):
+        vp[0, k] = 1.0
+    for a in range(1, q):
+        for k in range(cnt):
+            wu[a, k] = wu[a - 1, k] * uu[k]
+            vp[a, k] = vp[a - 1, k] * vv[k]
+    # Moments Σ weight u^a v^c, a + c ≤ 2·degree: every entry of the Gram matrix is one.
+    for a in range(q):
+        for c in range(q - a):
+            s = 0.0
+            for k in range(cnt):
+                s += wu[a, k] * vp[c, k]
+            mom[a, c] = s
+    trace = 0.0
+    for r in range(p):
+        a = exp_a[r]
+        c = exp_c[r]
+        s = 0.0
+        for k in range(cnt):
+            s += wu[a, k] * hw[k] * vp[c, k]
+        rhs[r] = s
+        for t in range(p):
+            gram[r, t] = mom[a + exp_a[t], c + exp_c[t]]
+        trace += gram[r, r]
+    ridge = ridge_rel * trace / p
+    for r in range(damped, p):
+        gram[r, r] += ridge
+    _solve(gram, rhs, p, diag)
+    _store(out, j, rhs, inv_scale)
+
+
+@nb.njit(nogil=True, cache=True)
+def _order_q(exp_a, exp_c):  # pragma: no cover - compiled
+    """``2·degree + 1``: the powers of ``u`` and ``v`` the moments need."""
+    degree = 0
+    for r in range(exp_a.shape[0]):
+        degree = max(degree, exp_a[r] + exp_c[r])
+    return 2 * degree + 1
 
 
 @nb.njit(nogil=True, cache=True, fastmath=True)
 def _fit(x, y, z, nbr, sel, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c,
          ridge_rel, damped, out):  # pragma: no cover - compiled; tested through weighted_jets
-    b = sel.shape[0]
     m = nbr.shape[1]
     p = exp_a.shape[0]
-    degree = 0
-    for r in range(p):
-        degree = max(degree, exp_a[r] + exp_c[r])
-    q = 2 * degree + 1
+    q = _order_q(exp_a, exp_c)
     wu = np.empty((q, m))  # weight · u^a, one row a power
     vp = np.empty((q, m))  # v^c
     uu = np.empty(m)
@@ -44,52 +112,93 @@ def _fit(x, y, z, nbr, sel, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c
     gram = np.empty((p, p))
     rhs = np.empty(p)
     diag = np.empty(p)
-    for j in range(b):
+    for j in range(sel.shape[0]):
         i = sel[j]
-        cnt = 0
-        for k in range(m):
-            idx = nbr[i, k]
-            if idx < 0:
-                continue
-            dx = x[idx] - x[i]
-            dy = y[idx] - y[i]
-            dz = z[idx] - z[i]
-            wu[0, cnt] = np.exp(-(dx * dx + dy * dy + dz * dz) * inv_two_s2)
-            uu[cnt] = (dx * e1[j, 0] + dy * e1[j, 1] + dz * e1[j, 2]) * inv_scale
-            vv[cnt] = (dx * e2[j, 0] + dy * e2[j, 1] + dz * e2[j, 2]) * inv_scale
-            hw[cnt] = (dx * normals[i, 0] + dy * normals[i, 1] + dz * normals[i, 2]) * inv_scale
-            cnt += 1
-        # The powers a row at a time (contiguous, in SIMD lanes; a point at a time, the
-        # stores to nine rows took as long as everything else).
-        for k in range(cnt):
-            vp[0, k] = 1.0
-        for a in range(1, q):
-            for k in range(cnt):
-                wu[a, k] = wu[a - 1, k] * uu[k]
-                vp[a, k] = vp[a - 1, k] * vv[k]
-        # Moments Σ weight u^a v^c, a + c ≤ 2·degree: every entry of the Gram matrix is one.
-        for a in range(q):
-            for c in range(q - a):
-                s = 0.0
-                for k in range(cnt):
-                    s += wu[a, k] * vp[c, k]
-                mom[a, c] = s
-        trace = 0.0
-        for r in range(p):
-            a = exp_a[r]
-            c = exp_c[r]
-            s = 0.0
-            for k in range(cnt):
-                s += wu[a, k] * hw[k] * vp[c, k]
-            rhs[r] = s
-            for t in range(p):
-                gram[r, t] = mom[a + exp_a[t], c + exp_c[t]]
-            trace += gram[r, r]
-        ridge = ridge_rel * trace / p
-        for r in range(damped, p):
-            gram[r, r] += ridge
-        _solve(gram, rhs, p, diag)
-        _store(out, j, rhs, inv_scale)
+        _fit_one(x, y, z, nbr[i], i, j, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c,
+                 ridge_rel, damped, out, wu, vp, uu, vv, hw, mom, gram, rhs, diag)
+
+
+@nb.njit(nogil=True, cache=True)
+def _ring(indptr, indices, rings, i, mark, stamp, buf):  # pragma: no cover - compiled
+    """The vertices within ``rings`` edges of ``i`` into ``buf``, ascending; their number.
+
+    Breadth first over the adjacency ``(indptr, indices)`` (CSR, no self loops);
+    ``mark[v] == stamp`` flags a vertex already taken (``stamp`` new for each call on
+    one ``mark``), ``buf`` has room for every vertex.
+    """
+    buf[0] = i
+    mark[i] = stamp
+    count = 1
+    start = 0
+    for _ in range(rings):
+        end = count
+        for f in range(start, end):
+            v = buf[f]
+            for e in range(indptr[v], indptr[v + 1]):
+                w = indices[e]
+                if mark[w] != stamp:
+                    mark[w] = stamp
+                    buf[count] = w
+                    count += 1
+        if count == end:
+            break
+        start = end
+    buf[:count].sort()
+    return count
+
+
+@nb.njit(nogil=True, cache=True)
+def _ring_counts(indptr, indices, rings, sel, counts):  # pragma: no cover - compiled
+    n = indptr.shape[0] - 1
+    mark = np.full(n, -1, dtype=np.int64)
+    buf = np.empty(n, dtype=np.int64)
+    for j in range(sel.shape[0]):
+        counts[j] = _ring(indptr, indices, rings, sel[j], mark, j, buf)
+
+
+@nb.njit(nogil=True, cache=True)
+def _ring_rows(indptr, indices, rings, sel, table):  # pragma: no cover - compiled
+    n = indptr.shape[0] - 1
+    mark = np.full(n, -1, dtype=np.int64)
+    buf = np.empty(n, dtype=np.int64)
+    for j in range(sel.shape[0]):
+        c = _ring(indptr, indices, rings, sel[j], mark, j, buf)
+        table[j, :c] = buf[:c]
+        table[j, c:] = -1
+
+
+@nb.njit(nogil=True, cache=True, fastmath=True)
+def _fit_rings(x, y, z, indptr, indices, rings, sel, normals, e1, e2, inv_scale, inv_two_s2,
+               exp_a, exp_c, ridge_rel, damped, out, counts
+               ):  # pragma: no cover - compiled; tested through ring_jets
+    n = indptr.shape[0] - 1
+    p = exp_a.shape[0]
+    q = _order_q(exp_a, exp_c)
+    mark = np.full(n, -1, dtype=np.int64)
+    buf = np.empty(n, dtype=np.int64)
+    m = 64  # the work arrays grow with the largest neighbourhood so far
+    wu = np.empty((q, m))
+    vp = np.empty((q, m))
+    uu = np.empty(m)
+    vv = np.empty(m)
+    hw = np.empty(m)
+    mom = np.zeros((q, q))
+    gram = np.empty((p, p))
+    rhs = np.empty(p)
+    diag = np.empty(p)
+    for j in range(sel.shape[0]):
+        i = sel[j]
+        c = _ring(indptr, indices, rings, i, mark, j, buf)
+        counts[j] = c
+        if c > m:
+            m = max(c, 2 * m)
+            wu = np.empty((q, m))
+            vp = np.empty((q, m))
+            uu = np.empty(m)
+            vv = np.empty(m)
+            hw = np.empty(m)
+        _fit_one(x, y, z, buf[:c], i, j, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c,
+                 ridge_rel, damped, out, wu, vp, uu, vv, hw, mom, gram, rhs, diag)
 
 
 @nb.njit(nogil=True, cache=True, fastmath=True)
@@ -255,6 +364,99 @@ def weighted_jets(xyz: np.ndarray, nbr: np.ndarray, sel: np.ndarray, normals: np
     return out
 
 
+def _check_adjacency(indptr: np.ndarray, indices: np.ndarray, rings: int) -> int:
+    """The number of vertices of a well-formed CSR adjacency; ValueError otherwise."""
+    if indptr.ndim != 1 or indices.ndim != 1 or len(indptr) < 1:
+        raise ValueError("indptr and indices must be one-dimensional")
+    n = len(indptr) - 1
+    if indptr[0] != 0 or indptr[-1] != len(indices) or np.any(np.diff(indptr) < 0):
+        raise ValueError(f"indptr must rise from 0 to {len(indices)}")
+    if len(indices) and (indices.min() < 0 or indices.max() >= n):
+        raise ValueError(f"indices must hold vertex indices from 0 to {n - 1}")
+    if not 1 <= rings:
+        raise ValueError(f"rings must be >= 1, got {rings}")
+    return n
+
+
+def _csr(indptr: np.ndarray, indices: np.ndarray, rings: int) -> tuple[np.ndarray, np.ndarray]:
+    ip = np.ascontiguousarray(indptr, dtype=np.int64)
+    ix = np.ascontiguousarray(indices, dtype=np.int64)
+    _check_adjacency(ip, ix, rings)
+    return ip, ix
+
+
+def ring_table(indptr: np.ndarray, indices: np.ndarray, rings: int,
+               sel: np.ndarray | None = None) -> np.ndarray:
+    """The vertices within ``rings`` edges of each vertex of ``sel``, ascending, padded with -1.
+
+    Parameters
+    ----------
+    indptr : ndarray, shape (n + 1,)
+    indices : ndarray, shape (2 · n_edges,)
+        The mesh's vertex adjacency in CSR form, each edge in both rows, no self loops.
+    rings : int
+        Topological radius (>= 1).
+    sel : ndarray, shape (b,), optional
+        The vertices whose rows are wanted (default all).
+
+    Returns
+    -------
+    ndarray, shape (b, m_max), int64
+        Row ``j`` holds ``sel[j]`` and its neighbours in ascending order, then -1.
+    """
+    ip, ix = _csr(indptr, indices, int(rings))
+    n = len(ip) - 1
+    sel = np.arange(n) if sel is None else np.ascontiguousarray(sel, dtype=np.int64)
+    if len(sel) and (sel.min() < 0 or sel.max() >= n):
+        raise ValueError(f"sel must hold vertex indices from 0 to {n - 1}")
+    counts = np.empty(len(sel), dtype=np.int64)
+    _ring_counts(ip, ix, int(rings), sel, counts)
+    table = np.empty((len(sel), int(counts.max(initial=0))), dtype=np.int64)
+    _ring_rows(ip, ix, int(rings), sel, table)
+    return table
+
+
+def ring_jets(xyz: np.ndarray, indptr: np.ndarray, indices: np.ndarray, rings: int,
+              sel: np.ndarray, normals: np.ndarray, e1: np.ndarray, e2: np.ndarray,
+              scale: float, sigma: float, exponents: tuple[np.ndarray, np.ndarray],
+              ridge: float, damped: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`weighted_jets` over ring neighbourhoods gathered as each vertex is fitted.
+
+    The same fits as :func:`weighted_jets` on the table :func:`ring_table` makes (the
+    same points in the same order: the same derivatives, bit for bit), without the
+    table: at 180,917 vertices and 10 rings it would hold 60 million entries (480 MB),
+    and making it took three times as long as the fits.
+
+    Parameters
+    ----------
+    xyz, sel, normals, e1, e2, scale, sigma, exponents, ridge, damped
+        As for :func:`weighted_jets`.
+    indptr, indices, rings
+        The adjacency and the radius, as for :func:`ring_table`.
+
+    Returns
+    -------
+    derivs : ndarray, shape (b, 5)
+        As :func:`weighted_jets` returns.
+    counts : ndarray, shape (b,)
+        Vertices in each neighbourhood.
+    """
+    ip, ix = _csr(indptr, indices, int(rings))
+    n = len(ip) - 1
+    # The checks of weighted_jets on a one-column table (the vertices themselves).
+    _check_inputs(xyz, np.arange(n)[:, None], sel, normals, e1, e2, scale, sigma, exponents)
+    out = np.empty((len(sel), 5))
+    counts = np.empty(len(sel), dtype=np.int64)
+    x, y, z = (np.ascontiguousarray(c, dtype=np.float64) for c in xyz)
+    _fit_rings(x, y, z, ip, ix, int(rings), np.ascontiguousarray(sel, np.int64),
+               np.ascontiguousarray(normals, dtype=np.float64),
+               np.ascontiguousarray(e1, np.float64), np.ascontiguousarray(e2, np.float64),
+               1.0 / scale, 0.5 / sigma**2, np.ascontiguousarray(exponents[0], np.int64),
+               np.ascontiguousarray(exponents[1], np.int64), float(ridge), int(damped), out,
+               counts)
+    return out, counts
+
+
 def warm_up() -> None:
     """Load (or compile, the first time) the kernel for the arrays :func:`_fit_jets` passes.
 
@@ -268,3 +470,9 @@ def warm_up() -> None:
     normals = np.tile([0.0, 0.0, 1.0], (40, 1))
     e1, e2 = np.tile([1.0, 0.0, 0.0], (4, 1)), np.tile([0.0, 1.0, 0.0], (4, 1))
     weighted_jets(xyz, nbr, np.arange(4), normals, e1, e2, 1.0, 1.0, EXPONENTS[4], RIDGE)
+    # A path of 40 vertices (each its neighbours in both rows), as _adjacency gives.
+    indptr = np.concatenate([[0], np.cumsum(np.r_[1, np.full(38, 2), 1])])
+    indices = np.concatenate([[1], *([v - 1, v + 1] for v in range(1, 39)), [38]])
+    ring_table(indptr, indices, 2)
+    ring_jets(xyz, indptr, indices, 3, np.arange(4), normals, e1, e2, 1.0, 1.0, EXPONENTS[4],
+              RIDGE)
