@@ -1,7 +1,7 @@
 """Batch throughput, Dask's overhead, memory per worker, and how the pipeline grows.
 
     python benchmarks/batch.py throughput [--surfaces 12]
-    python benchmarks/batch.py growth [--grids 40,80,120,240] [--k 300]
+    python benchmarks/batch.py growth [--grids 40,80,120,240] [--k 300] [--threads 1,2] [--repeat 1]
     python benchmarks/batch.py browse [--surfaces 10000]
 
 ``throughput`` runs the same sweep (test A with h0 varied, 80 dB) three ways in one
@@ -9,13 +9,15 @@ run: a plain loop in this process (one thread, as a batch worker runs), Dask wit
 single-threaded worker (the overhead), and the local cluster of one worker a core
 (the throughput). At 20,081 × 300 and 5,025 × 100. ``growth`` times each stage of the
 pipeline (one thread and all cores) at each grid and fits the growth exponent of each
-stage against the vertex count; peak memory from ``ru_maxrss`` of a fresh process.
+stage against the vertex count; peak memory from ``ru_maxrss`` of a fresh process, CPU
+the process's CPU time of the analysis; ``--repeat`` interleaves rounds of the sizes.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -84,45 +86,69 @@ _STAGE_SCRIPT = r"""
 import json, resource, sys, time
 from threadpoolctl import threadpool_limits
 from lbcore.analysis import Settings, analyze
-from lbcore.eigen import slicing
 grid, k, threads = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-slicing.default_workers = threads
 analyze(Settings(grid=10, k=5))  # imports and the compiled kernel
+cpu = time.process_time()
 with threadpool_limits(threads):
-    r = analyze(Settings(grid=grid, k=k, snr_db=80.0))
+    r = analyze(Settings(grid=grid, k=k, snr_db=80.0, workers=threads))
 t = dict(r.timings)
+t["cpu"] = time.process_time() - cpu
 t["n"] = r.surface.n_vertices
 t["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(json.dumps(t))
 """
 
+_STAGES = ("mesh", "curvature", "operators", "eigensolve", "total")
 
-def growth(grids: list[int], k: int, thread_counts: tuple[int, ...]) -> None:
-    results = {}
+
+def _stage_run(grid: int, k: int, threads: int) -> dict:
+    """One analysis of test A at ``grid`` in a fresh process: its timings, CPU and peak."""
+    out = subprocess.run([sys.executable, "-c", _STAGE_SCRIPT, str(grid), str(k), str(threads)],
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def growth(grids: list[int], k: int, thread_counts: tuple[int, ...], repeat: int = 1) -> None:
+    """Time each stage at each grid, ``repeat`` times, the sizes interleaved.
+
+    Round ``r`` runs the grids in order when ``r`` is even and reversed when odd (A, B,
+    B, A, …), each in a fresh process; the tables give the median of each stage over
+    the rounds, and the largest against the next largest size is given round by round
+    (the machine's speed moves by 2× within minutes; a ratio within one round holds).
+    """
+    runs: dict[tuple[int, int], list[dict]] = {}
+    loads = []
     for threads in thread_counts:
-        for g in grids:
-            out = subprocess.run([sys.executable, "-c", _STAGE_SCRIPT, str(g), str(k),
-                                  str(threads)], capture_output=True, text=True, check=True)
-            results[(threads, g)] = json.loads(out.stdout.strip().splitlines()[-1])
-    stages = ("mesh", "curvature", "operators", "eigensolve", "total")
+        for r in range(repeat):
+            loads.append(os.getloadavg()[0])
+            for g in (grids if r % 2 == 0 else grids[::-1]):
+                runs.setdefault((threads, g), []).append(_stage_run(g, k, threads))
+    results = {key: {s: float(np.median([v[s] for v in vals])) for s in vals[0]}
+               for key, vals in runs.items()}
+    print(f"load average (1 min) before each round: {', '.join(f'{x:.1f}' for x in loads)}")
     for threads in thread_counts:
-        print(f"\n{threads} thread(s), k = {k}\n")
-        print("| vertices | " + " | ".join(stages) + " | peak memory |")
-        print("| ---: |" + " ---: |" * (len(stages) + 1))
+        print(f"\n{threads} thread(s), k = {k}" + (f", median of {repeat}" if repeat > 1 else "")
+              + "\n")
+        print("| vertices | " + " | ".join(_STAGES) + " | CPU | peak memory |")
+        print("| ---: |" + " ---: |" * (len(_STAGES) + 2))
         for g in grids:
             r = results[(threads, g)]
-            print(f"| {r['n']:,} | " + " | ".join(f"{r[s]:.2f} s" for s in stages)
-                  + f" | {r['peak_mib']:.0f} MiB |")
-        n = np.array([results[(threads, g)]["n"] for g in grids], dtype=float)
-        exps = []
-        for s in stages:
-            t = np.array([max(results[(threads, g)][s], 1e-6) for g in grids])
-            exps.append(np.polyfit(np.log(n), np.log(t), 1)[0])
-        print("| growth exponent | " + " | ".join(f"{e:.2f}" for e in exps) + " | |")
-        if 120 in grids and 240 in grids:
-            big, mid = results[(threads, 240)], results[(threads, 120)]
-            print(f"\n{big['n']:,} vs {mid['n']:,} vertices: {big['total'] / mid['total']:.2f}× "
-                  "the time")
+            print(f"| {r['n']:,.0f} | " + " | ".join(f"{r[s]:.2f} s" for s in _STAGES)
+                  + f" | {r['cpu']:.2f} s | {r['peak_mib']:,.0f} MiB |")
+        if len(grids) > 1:
+            n = np.array([results[(threads, g)]["n"] for g in grids], dtype=float)
+            exps = []
+            for s in (*_STAGES, "cpu"):
+                t = np.array([max(results[(threads, g)][s], 1e-6) for g in grids])
+                exps.append(np.polyfit(np.log(n), np.log(t), 1)[0])
+            print("| growth exponent | " + " | ".join(f"{e:.2f}" for e in exps) + " | |")
+            big, mid = sorted(grids)[-1], sorted(grids)[-2]
+            each = [b["total"] / m["total"] for b, m in zip(runs[(threads, big)],
+                                                               runs[(threads, mid)], strict=True)]
+            b, m = results[(threads, big)], results[(threads, mid)]
+            print(f"\n{b['n']:,.0f} vs {m['n']:,.0f} vertices: {b['total'] / m['total']:.2f}× "
+                  "the time (medians); round by round " + ", ".join(f"{x:.2f}×" for x in each)
+                  + f"; CPU {b['cpu'] / m['cpu']:.2f}×")
 
 
 def browse(n: int) -> None:
@@ -161,6 +187,8 @@ def main() -> None:
     b.add_argument("--k", type=int, default=300)
     b.add_argument("--threads", default=f"1,{local_workers()}",
                    help="thread counts to time, comma-separated")
+    b.add_argument("--repeat", type=int, default=1,
+                   help="rounds, the sizes interleaved (A, B, B, A, …); medians reported")
     c = sub.add_parser("browse")
     c.add_argument("--surfaces", type=int, default=10_000)
     args = p.parse_args()
@@ -169,7 +197,7 @@ def main() -> None:
             throughput(args.surfaces)
     elif args.what == "growth":
         growth([int(g) for g in args.grids.split(",")], args.k,
-               tuple(int(t) for t in args.threads.split(",")))
+               tuple(int(t) for t in args.threads.split(",")), args.repeat)
     else:
         browse(args.surfaces)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -135,6 +135,55 @@ def test_topology_is_remembered_by_content_never_stale():
     assert C._neighbourhoods(faces, n, 3).shape[1] > first.shape[1]  # rings are in the key
 
 
+def _reach(faces, n, rings):
+    """The non-zero pattern of (I + adjacency)^rings, row by row: the definition."""
+    import scipy.sparse as sp
+
+    from lbcore.mesh import edges_of
+
+    e = edges_of(faces)
+    adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    step = (adj + adj.T + sp.identity(n)).tocsr()
+    reach = sp.identity(n, format="csr")
+    for _ in range(rings):
+        reach = reach @ step
+    reach.sort_indices()
+    return [reach.indices[reach.indptr[i]:reach.indptr[i + 1]] for i in range(n)]
+
+
+@pytest.mark.parametrize("rings", [1, 2, 4, 7])
+def test_ring_neighbourhoods_are_the_powers_of_the_adjacency(rings):
+    import lbcore.curvature.estimators as C
+
+    _, faces = disk_mesh(9)
+    n = int(faces.max()) + 2  # and one vertex in no triangle: itself only
+    table = C.ring_neighbourhoods(faces, n, rings)
+    rows = _reach(faces, n, rings)
+    assert table.shape == (n, max(len(r) for r in rows)) and table.dtype == np.int64
+    for i, row in enumerate(rows):
+        assert np.array_equal(table[i, :len(row)], row)
+        assert np.all(table[i, len(row):] == -1)
+    assert np.array_equal(table[-1], [n - 1] + [-1] * (table.shape[1] - 1))
+
+
+@pytest.mark.parametrize("degree, rings", [(2, 2), (4, 5), (5, 3)])
+def test_fits_gathering_their_neighbourhoods_are_the_tables_bit_for_bit(degree, rings):
+    # Without a table the kernel finds each ring itself: the same points in the same
+    # order, so the same sums and the same derivatives, to the last bit.
+    import lbcore.curvature.estimators as C
+
+    s = model_surface(PRESETS["A"], 30, 80.0, seed=2)
+    v, f = s.vertices, s.faces
+    gathered, _, count = C._fit_jets(v, f, rings, degree, 1.0)
+    table = C.ring_neighbourhoods(f, len(v), rings)
+    tabled, _, count_t = C._fit_jets(v, f, rings, degree, 1.0, nbr=table)
+    assert np.array_equal(gathered, tabled)
+    assert np.array_equal(count, count_t) and np.array_equal(count, (table >= 0).sum(axis=1))
+    at = np.array([5, 0, 17, 400])  # a subset, in any order
+    part, _, count_at = C._fit_jets(v, f, rings, degree, 1.0, at=at)
+    assert np.array_equal(part, gathered[at]) and np.array_equal(count_at, count[at])
+
+
 @pytest.mark.parametrize("degree", [2, 3, 4, 5])
 def test_normal_equations_from_moments_match_the_monomials(degree):
     import lbcore.curvature.estimators as C

@@ -395,6 +395,32 @@ def test_jet_kernel_checks_its_indices():
                           1.0, EXPONENTS[2], RIDGE)
 
 
+def test_ring_kernels_check_the_adjacency():
+    from lbcore.curvature.jet_kernel import ring_jets, ring_table
+    from lbcore.curvature.monomials import EXPONENTS, RIDGE
+
+    indptr, indices = np.array([0, 1, 3, 4]), np.array([1, 0, 2, 1])  # a path 0 - 1 - 2
+    assert np.array_equal(ring_table(indptr, indices, 1), [[0, 1, -1], [0, 1, 2], [1, 2, -1]])
+    for ip, ix, words in ((np.array([0, 1, 3, 9]), indices, "rise from 0"),
+                          (indptr, np.array([1, 0, 5, 1]), "indices must hold"),
+                          (np.array([1, 1, 3, 4]), indices, "rise from 0")):
+        with pytest.raises(ValueError, match=words):
+            ring_table(ip, ix, 2)
+    with pytest.raises(ValueError, match="rings must be"):
+        ring_table(indptr, indices, 0)
+    with pytest.raises(ValueError, match="sel must hold"):
+        ring_table(indptr, indices, 1, np.array([3]))
+    xyz = np.random.default_rng(1).standard_normal((3, 3))
+    normals = np.tile([0.0, 0.0, 1.0], (3, 1))
+    e1, e2 = np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]])
+    with pytest.raises(ValueError, match="sel must hold"):
+        ring_jets(xyz, indptr, indices, 1, np.array([3]), normals, e1, e2, 1.0, 1.0,
+                  EXPONENTS[2], RIDGE)
+    with pytest.raises(ValueError, match="one row a vertex"):
+        ring_jets(xyz, indptr, indices, 1, np.array([0]), normals[:2], e1, e2, 1.0, 1.0,
+                  EXPONENTS[2], RIDGE)
+
+
 def test_jet_curvature_refuses_out_of_range_options():
     s = model_surface(PRESETS["A"], 6)
     for kw, words in (({"rings": 1e308}, "rings = 1e+308"), ({"rings": 2.5}, "rings = 2.5"),
