@@ -415,6 +415,8 @@ def _fit_jets(
     nbr: np.ndarray | None = None,
     edges: np.ndarray | None = None,
     compiled: bool = True,
+    normals: np.ndarray | None = None,
+    towards: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit height polynomials over ring neighbourhoods in each vertex's tangent frame.
 
@@ -426,7 +428,9 @@ def _fit_jets(
     tested against; the unweighted fits, which also give residuals, always do). Without
     ``nbr`` the compiled fits find each neighbourhood as they go (no table: the same
     points in the same order as the table's, the same derivatives bit for bit); the
-    numpy ones use the remembered table of :func:`ring_neighbourhoods`.
+    numpy ones use the remembered table of :func:`ring_neighbourhoods`. ``normals``
+    (:func:`vertex_normals`) and ``towards`` (:func:`_first_neighbour_direction`) may be
+    passed if already at hand.
 
     Returns
     -------
@@ -463,8 +467,9 @@ def _fit_jets(
     counts = np.empty(n, dtype=np.int64)
     if gather:
         indptr, indices = _adjacency(faces, len(vertices), edges)
-    normals = vertex_normals(vertices, faces)
-    towards = _first_neighbour_direction(vertices, faces, edges)
+    normals = vertex_normals(vertices, faces) if normals is None else normals
+    if towards is None:
+        towards = _first_neighbour_direction(vertices, faces, edges)
     p_count = (degree + 1) * (degree + 2) // 2
     # Only the terms above degree 2 are damped: where a one-sided neighbourhood
     # on the rim cannot determine them, the fit falls back smoothly to a quadric.
@@ -661,11 +666,12 @@ def jet_curvature(
     if rings is None:  # ours to choose: within the memory budget too
         rings = min(auto_rings(vertices, faces, edges=edges), max_rings(len(vertices)))
     rings = int(checked.get("rings", rings))
-    derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width, edges=edges)
-    k, h = _graph_curvature(derivs)
-    # The frames the fits were made in (the same function of the mesh as in _fit_jets).
     normals = vertex_normals(vertices, faces)
-    e1, e2 = _tangent_frames(normals, _first_neighbour_direction(vertices, faces, edges))
+    towards = _first_neighbour_direction(vertices, faces, edges)
+    derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width, edges=edges,
+                             normals=normals, towards=towards)
+    k, h = _graph_curvature(derivs)
+    e1, e2 = _tangent_frames(normals, towards)  # the frames the fits were made in
     unit_n, tensor = _graph_tensor(derivs, normals, e1, e2)
     return _from_gaussian_mean(k, h, f"jet(rings={rings}, degree={degree})", unit_n, tensor)
 
