@@ -167,16 +167,20 @@ def test_ring_neighbourhoods_are_the_powers_of_the_adjacency(rings):
 
 
 @pytest.mark.parametrize("degree, rings", [(2, 2), (4, 5), (5, 3)])
-def test_fits_gathering_their_neighbourhoods_are_the_tables_bit_for_bit(degree, rings):
-    # Without a table the kernel finds each ring itself: the same points in the same
-    # order, so the same sums and the same derivatives, to the last bit.
+def test_fits_gathering_their_neighbourhoods_are_the_tables_bit_for_bit(degree, rings,
+                                                                         monkeypatch):
+    # Without a table (a mesh whose table would be too big: here every mesh) the kernel
+    # finds each ring itself: the same points in the same order, so the same sums and
+    # the same derivatives, to the last bit.
     import lbcore.curvature.estimators as C
 
     s = model_surface(PRESETS["A"], 30, 80.0, seed=2)
     v, f = s.vertices, s.faces
+    tabled, _, count_t = C._fit_jets(v, f, rings, degree, 1.0)  # the remembered table
+    table = C._neighbourhoods(f, len(v), rings)
+    assert np.array_equal(table, C.ring_neighbourhoods(f, len(v), rings, workers=3))
+    monkeypatch.setattr(C, "_TABLE_BUDGET", 0)
     gathered, _, count = C._fit_jets(v, f, rings, degree, 1.0)
-    table = C.ring_neighbourhoods(f, len(v), rings)
-    tabled, _, count_t = C._fit_jets(v, f, rings, degree, 1.0, nbr=table)
     assert np.array_equal(gathered, tabled)
     assert np.array_equal(count, count_t) and np.array_equal(count, (table >= 0).sum(axis=1))
     at = np.array([5, 0, 17, 400])  # a subset, in any order

@@ -217,8 +217,24 @@ def _edges(faces: np.ndarray) -> np.ndarray:
 def _neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int) -> np.ndarray:
     """:func:`ring_neighbourhoods`, remembered for the last few meshes."""
     return _topology(faces, "rings",
-                     lambda: ring_neighbourhoods(faces, n_vertices, rings, _edges(faces)),
+                     lambda: ring_neighbourhoods(faces, n_vertices, rings, _edges(faces),
+                                                 workers=_WORKERS),
                      n_vertices, rings)
+
+
+#: Entries (vertices × neighbours) up to which the jet fits keep a table of their
+#: neighbourhoods for the next surface on the same mesh (128 MB); beyond, each fit
+#: finds its own. A table makes the next fits 1.2–1.4× as fast (20,081 and 45,225
+#: vertices, a new geometry on the same mesh); 180,917 × 10 rings would need 480 MB.
+_TABLE_BUDGET = 2**24
+
+
+def _keeps_table(n_vertices: int, rings: int) -> bool:
+    """Whether the ``rings``-ring table of a mesh this size is kept (see :data:`_TABLE_BUDGET`).
+
+    A ``rings``-ring neighbourhood of the lattice holds ``3r² + 3r + 1`` vertices.
+    """
+    return n_vertices * (3 * rings * rings + 3 * rings + 1) <= _TABLE_BUDGET
 
 
 def _first_neighbour_direction(vertices: np.ndarray, faces: np.ndarray,
@@ -260,7 +276,7 @@ def _adjacency(faces: np.ndarray, n_vertices: int,
 
 
 def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int,
-                        edges: np.ndarray | None = None) -> np.ndarray:
+                        edges: np.ndarray | None = None, workers: int = 1) -> np.ndarray:
     """Vertices within ``rings`` edges of each vertex, padded with -1.
 
     Parameters
@@ -271,6 +287,8 @@ def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int,
         Topological radius (>= 1).
     edges : ndarray, shape (n_edges, 2), optional
         ``edges_of(faces)``, if already at hand.
+    workers : int
+        Threads to share the rows among.
 
     Returns
     -------
@@ -289,7 +307,7 @@ def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int,
     from .jet_kernel import ring_table  # numba: imported (0.2 s) when first needed
 
     indptr, indices = _adjacency(faces, n_vertices, edges)
-    return ring_table(indptr, indices, int(rings))
+    return ring_table(indptr, indices, int(rings), workers=workers)
 
 
 def edge_curvature(vertices: np.ndarray, faces: np.ndarray) -> CurvatureEstimate:
@@ -426,9 +444,10 @@ def _fit_jets(
     neighbourhood size). The weighted fits run in :mod:`lbcore.curvature.jet_kernel` unless
     ``compiled`` is False (numpy's batched version, the reference the kernel is
     tested against; the unweighted fits, which also give residuals, always do). Without
-    ``nbr`` the compiled fits find each neighbourhood as they go (no table: the same
-    points in the same order as the table's, the same derivatives bit for bit); the
-    numpy ones use the remembered table of :func:`ring_neighbourhoods`. ``normals``
+    ``nbr`` the fits use the remembered table of :func:`ring_neighbourhoods`, but for
+    compiled fits whose table would exceed :data:`_TABLE_BUDGET`: those find each
+    neighbourhood as they go (the same points in the same order as the table's, the
+    same derivatives bit for bit). ``normals``
     (:func:`vertex_normals`) and ``towards`` (:func:`_first_neighbour_direction`) may be
     passed if already at hand.
 
@@ -449,8 +468,9 @@ def _fit_jets(
     edges = _edges(faces) if edges is None else edges
     scale = rings * _mean_edge_length(vertices, faces, edges)
     compiled = compiled and width is not None
-    # The compiled fits gather each neighbourhood themselves, unless one is given.
-    gather = compiled and nbr is None
+    # The compiled fits gather each neighbourhood themselves unless a table is given or
+    # is worth keeping for the next surface on this mesh.
+    gather = compiled and nbr is None and not _keeps_table(len(vertices), rings)
     if nbr is None and not gather:
         nbr = _neighbourhoods(faces, len(vertices), rings)
     at = np.arange(len(vertices)) if at is None else np.asarray(at)

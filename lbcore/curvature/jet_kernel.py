@@ -22,6 +22,8 @@ once per installation, ~0.1 s to load in a new process.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import numba as nb
 import numpy as np
@@ -386,7 +388,7 @@ def _csr(indptr: np.ndarray, indices: np.ndarray, rings: int) -> tuple[np.ndarra
 
 
 def ring_table(indptr: np.ndarray, indices: np.ndarray, rings: int,
-               sel: np.ndarray | None = None) -> np.ndarray:
+               sel: np.ndarray | None = None, workers: int = 1) -> np.ndarray:
     """The vertices within ``rings`` edges of each vertex of ``sel``, ascending, padded with -1.
 
     Parameters
@@ -398,6 +400,8 @@ def ring_table(indptr: np.ndarray, indices: np.ndarray, rings: int,
         Topological radius (>= 1).
     sel : ndarray, shape (b,), optional
         The vertices whose rows are wanted (default all).
+    workers : int
+        Threads to share the rows among (the search holds no GIL).
 
     Returns
     -------
@@ -410,9 +414,20 @@ def ring_table(indptr: np.ndarray, indices: np.ndarray, rings: int,
     if len(sel) and (sel.min() < 0 or sel.max() >= n):
         raise ValueError(f"sel must hold vertex indices from 0 to {n - 1}")
     counts = np.empty(len(sel), dtype=np.int64)
-    _ring_counts(ip, ix, int(rings), sel, counts)
+    step = max(1024, -(-len(sel) // (4 * max(1, workers))))
+    parts = [slice(a, a + step) for a in range(0, len(sel), step)]
+
+    def each(fn: Callable[[slice], None]) -> None:
+        if workers > 1 and len(parts) > 1:
+            with ThreadPoolExecutor(min(workers, len(parts))) as pool:
+                list(pool.map(fn, parts))
+        else:
+            for part in parts:
+                fn(part)
+
+    each(lambda part: _ring_counts(ip, ix, int(rings), sel[part], counts[part]))
     table = np.empty((len(sel), int(counts.max(initial=0))), dtype=np.int64)
-    _ring_rows(ip, ix, int(rings), sel, table)
+    each(lambda part: _ring_rows(ip, ix, int(rings), sel[part], table[part]))
     return table
 
 
