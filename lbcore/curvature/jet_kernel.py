@@ -121,12 +121,14 @@ def _fit(x, y, z, nbr, sel, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c
 
 
 @nb.njit(nogil=True, cache=True)
-def _ring(indptr, indices, rings, i, mark, stamp, buf):  # pragma: no cover - compiled
+def _ring(indptr, indices, rings, i, mark, stamp, buf, ascending=True
+          ):  # pragma: no cover - compiled
     """The vertices within ``rings`` edges of ``i`` into ``buf``, ascending; their number.
 
     Breadth first over the adjacency ``(indptr, indices)`` (CSR, no self loops);
     ``mark[v] == stamp`` flags a vertex already taken (``stamp`` new for each call on
-    one ``mark``), ``buf`` has room for every vertex.
+    one ``mark``), ``buf`` has room for every vertex. The sort (most of the time here)
+    is left out when ``ascending`` is False.
     """
     buf[0] = i
     mark[i] = stamp
@@ -145,7 +147,8 @@ def _ring(indptr, indices, rings, i, mark, stamp, buf):  # pragma: no cover - co
         if count == end:
             break
         start = end
-    buf[:count].sort()
+    if ascending:
+        buf[:count].sort()
     return count
 
 
@@ -155,7 +158,7 @@ def _ring_counts(indptr, indices, rings, sel, counts):  # pragma: no cover - com
     mark = np.full(n, -1, dtype=np.int64)
     buf = np.empty(n, dtype=np.int64)
     for j in range(sel.shape[0]):
-        counts[j] = _ring(indptr, indices, rings, sel[j], mark, j, buf)
+        counts[j] = _ring(indptr, indices, rings, sel[j], mark, j, buf, False)
 
 
 @nb.njit(nogil=True, cache=True)
