@@ -9,11 +9,12 @@ equations (the same moments, the same ridge, LU with partial pivoting as LAPACK'
 ``gesv``), summed in another order (``fastmath`` lets the sums run in SIMD lanes),
 so the derivatives agree with numpy's to ~1e-12 relative.
 
-The neighbourhoods themselves are gathered here too, breadth first over the mesh's
-adjacency as each vertex is fitted (:func:`ring_jets`), or as a table
-(:func:`ring_table`, what :func:`lbcore.curvature.ring_neighbourhoods` returns): at
-180,917 vertices and 10 rings scipy's sparse matrix powers took 9 s and their table
-480 MB, three times as long as the fits; the search costs a tenth of a fit.
+The neighbourhoods are found here too, breadth first over the mesh's adjacency and
+sorted: as a table (:func:`ring_table`, what :func:`lbcore.curvature.ring_neighbourhoods`
+returns; 0.39 s at 45,225 vertices and 8 rings on one thread, where scipy's sparse matrix
+powers took 1.3 s), or as each vertex is fitted (:func:`ring_jets`: no table, which at
+180,917 vertices and 10 rings would hold 480 MB; the search and its sort make those fits
+1.4–1.5× as long as fits from a table).
 
 Compiled on first use and cached next to this file (``cache=True``): a few seconds
 once per installation, ~0.1 s to load in a new process.
