@@ -224,8 +224,9 @@ def _neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int) -> np.ndarra
 
 #: Entries (vertices × neighbours) up to which the jet fits keep a table of their
 #: neighbourhoods for the next surface on the same mesh (128 MB); beyond, each fit
-#: finds its own. A table makes the next fits 1.2–1.4× as fast (20,081 and 45,225
-#: vertices, a new geometry on the same mesh); 180,917 × 10 rings would need 480 MB.
+#: finds its own. From a table the fits take two thirds of the time (0.36 against
+#: 0.55 s at 45,225 vertices and 8 rings, one thread): the next geometry on the same
+#: mesh gains that; 180,917 × 10 rings would need 480 MB.
 _TABLE_BUDGET = 2**24
 
 
@@ -447,9 +448,8 @@ def _fit_jets(
     ``nbr`` the fits use the remembered table of :func:`ring_neighbourhoods`, but for
     compiled fits whose table would exceed :data:`_TABLE_BUDGET`: those find each
     neighbourhood as they go (the same points in the same order as the table's, the
-    same derivatives bit for bit). ``normals``
-    (:func:`vertex_normals`) and ``towards`` (:func:`_first_neighbour_direction`) may be
-    passed if already at hand.
+    same derivatives bit for bit). ``normals`` (:func:`vertex_normals`) and ``towards``
+    (:func:`_first_neighbour_direction`) may be passed if already at hand.
 
     Returns
     -------
