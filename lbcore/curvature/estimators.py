@@ -42,7 +42,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..limits import check_curvature_options, check_mesh, max_rings
 from ..mesh import edges_of
@@ -218,8 +217,25 @@ def _edges(faces: np.ndarray) -> np.ndarray:
 def _neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int) -> np.ndarray:
     """:func:`ring_neighbourhoods`, remembered for the last few meshes."""
     return _topology(faces, "rings",
-                     lambda: ring_neighbourhoods(faces, n_vertices, rings, _edges(faces)),
+                     lambda: ring_neighbourhoods(faces, n_vertices, rings, _edges(faces),
+                                                 workers=_WORKERS),
                      n_vertices, rings)
+
+
+#: Entries (vertices × neighbours) up to which the jet fits keep a table of their
+#: neighbourhoods for the next surface on the same mesh (128 MB); beyond, each fit
+#: finds its own. From a table the fits take two thirds of the time (0.36 against
+#: 0.55 s at 45,225 vertices and 8 rings, one thread): the next geometry on the same
+#: mesh gains that; 180,917 × 10 rings would need 480 MB.
+_TABLE_BUDGET = 2**24
+
+
+def _keeps_table(n_vertices: int, rings: int) -> bool:
+    """Whether the ``rings``-ring table of a mesh this size is kept (see :data:`_TABLE_BUDGET`).
+
+    A ``rings``-ring neighbourhood of the lattice holds ``3r² + 3r + 1`` vertices.
+    """
+    return n_vertices * (3 * rings * rings + 3 * rings + 1) <= _TABLE_BUDGET
 
 
 def _first_neighbour_direction(vertices: np.ndarray, faces: np.ndarray,
@@ -240,8 +256,28 @@ def _mean_edge_length(vertices: np.ndarray, faces: np.ndarray,
     return float(np.linalg.norm(vertices[e[:, 1]] - vertices[e[:, 0]], axis=1).mean())
 
 
+def _adjacency(faces: np.ndarray, n_vertices: int,
+               edges: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The vertex adjacency in CSR form, ``(indptr (n + 1,), indices (2 · n_edges,))``.
+
+    Each edge in both of its rows, no self loops; remembered for the last few meshes
+    (as one read-only array, ``indptr`` then ``indices``).
+    """
+    def make() -> np.ndarray:
+        e = edges_of(faces) if edges is None else edges
+        src = np.concatenate([e[:, 0], e[:, 1]])
+        dst = np.concatenate([e[:, 1], e[:, 0]])
+        order = np.argsort(src, kind="stable")
+        indptr = np.zeros(n_vertices + 1, dtype=np.int64)
+        np.cumsum(np.bincount(src, minlength=n_vertices), out=indptr[1:])
+        return np.concatenate([indptr, dst[order]]).astype(np.int64)
+
+    both = _topology(faces, "adjacency", make, n_vertices)
+    return both[:n_vertices + 1], both[n_vertices + 1:]
+
+
 def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int,
-                        edges: np.ndarray | None = None) -> np.ndarray:
+                        edges: np.ndarray | None = None, workers: int = 1) -> np.ndarray:
     """Vertices within ``rings`` edges of each vertex, padded with -1.
 
     Parameters
@@ -252,31 +288,27 @@ def ring_neighbourhoods(faces: np.ndarray, n_vertices: int, rings: int,
         Topological radius (>= 1).
     edges : ndarray, shape (n_edges, 2), optional
         ``edges_of(faces)``, if already at hand.
+    workers : int
+        Threads to share the rows among.
 
     Returns
     -------
     ndarray, shape (n_vertices, m_max), int64
-        Row ``i`` holds ``i`` itself and its neighbours, then -1 padding.
+        Row ``i`` holds ``i`` itself and its neighbours in ascending order, then -1
+        padding.
+
+    Notes
+    -----
+    A breadth-first search from each vertex, compiled
+    (:func:`lbcore.curvature.jet_kernel.ring_table`): the non-zero pattern of
+    ``(I + adjacency)^rings``, row by row.
     """
     if rings < 1:
         raise ValueError(f"rings must be >= 1, got {rings}")
-    e = edges_of(faces) if edges is None else edges
-    ones = np.ones(len(e), dtype=np.int8)
-    adj = sp.coo_matrix((ones, (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
-    adj = (adj + adj.T + sp.identity(n_vertices, dtype=np.int8, format="coo")).tocsr()
-    adj.data[:] = 1
-    reach = adj
-    for _ in range(rings - 1):
-        reach = reach @ adj
-        reach.data[:] = 1
-    reach = reach.tocsr()
-    reach.sort_indices()
-    counts = np.diff(reach.indptr)
-    out = -np.ones((n_vertices, int(counts.max())), dtype=np.int64)
-    row = np.repeat(np.arange(n_vertices), counts)
-    col = np.arange(reach.nnz) - reach.indptr[row]
-    out[row, col] = reach.indices
-    return out
+    from .jet_kernel import ring_table  # numba: imported (0.2 s) when first needed
+
+    indptr, indices = _adjacency(faces, n_vertices, edges)
+    return ring_table(indptr, indices, int(rings), workers=workers)
 
 
 def edge_curvature(vertices: np.ndarray, faces: np.ndarray) -> CurvatureEstimate:
@@ -391,8 +423,6 @@ def _normal_equations(u: np.ndarray, v: np.ndarray, w: np.ndarray, weight: np.nd
     return gram, height[:, a, c][:, :, None]
 
 
-
-
 def _fit_jets(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -404,6 +434,8 @@ def _fit_jets(
     nbr: np.ndarray | None = None,
     edges: np.ndarray | None = None,
     compiled: bool = True,
+    normals: np.ndarray | None = None,
+    towards: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit height polynomials over ring neighbourhoods in each vertex's tangent frame.
 
@@ -412,7 +444,12 @@ def _fit_jets(
     the mesh's edges; ``chunk`` vertices are fitted at a time (default: by the
     neighbourhood size). The weighted fits run in :mod:`lbcore.curvature.jet_kernel` unless
     ``compiled`` is False (numpy's batched version, the reference the kernel is
-    tested against; the unweighted fits, which also give residuals, always do).
+    tested against; the unweighted fits, which also give residuals, always do). Without
+    ``nbr`` the fits use the remembered table of :func:`ring_neighbourhoods`, but for
+    compiled fits whose table would exceed :data:`_TABLE_BUDGET`: those find each
+    neighbourhood as they go (the same points in the same order as the table's, the
+    same derivatives bit for bit). ``normals`` (:func:`vertex_normals`) and ``towards``
+    (:func:`_first_neighbour_direction`) may be passed if already at hand.
 
     Returns
     -------
@@ -430,22 +467,29 @@ def _fit_jets(
         raise ValueError(f"width must be > 0, got {width}")
     edges = _edges(faces) if edges is None else edges
     scale = rings * _mean_edge_length(vertices, faces, edges)
-    if nbr is None:
+    compiled = compiled and width is not None
+    # The compiled fits gather each neighbourhood themselves unless a table is given or
+    # is worth keeping for the next surface on this mesh.
+    gather = compiled and nbr is None and not _keeps_table(len(vertices), rings)
+    if nbr is None and not gather:
         nbr = _neighbourhoods(faces, len(vertices), rings)
     at = np.arange(len(vertices)) if at is None else np.asarray(at)
     n = len(at)
-    compiled = compiled and width is not None
     # Vertices fitted at a time: numpy's (9, chunk, m) temporaries stay in the cache
     # (chunks of 2,048 at 20,081 vertices took 1.3× as long, 45,225: 1.6×); the
     # kernel has none, its chunks only share the vertices among the threads.
     if compiled:
-        from .jet_kernel import weighted_jets  # numba: imported (0.2 s) when first needed
+        from .jet_kernel import ring_jets, weighted_jets  # numba: imported (0.2 s) when needed
 
         chunk = int(chunk or max(256, -(-n // (8 * _WORKERS))))
     else:
         chunk = int(chunk or max(128, 32768 // nbr.shape[1]))
-    normals = vertex_normals(vertices, faces)
-    towards = _first_neighbour_direction(vertices, faces, edges)
+    counts = np.empty(n, dtype=np.int64)
+    if gather:
+        indptr, indices = _adjacency(faces, len(vertices), edges)
+    normals = vertex_normals(vertices, faces) if normals is None else normals
+    if towards is None:
+        towards = _first_neighbour_direction(vertices, faces, edges)
     p_count = (degree + 1) * (degree + 2) // 2
     # Only the terms above degree 2 are damped: where a one-sided neighbourhood
     # on the rim cannot determine them, the fit falls back smoothly to a quadric.
@@ -458,14 +502,22 @@ def _fit_jets(
     def fit_compiled(start: int) -> None:
         sel = at[start:start + chunk]
         e1, e2 = _tangent_frames(normals[sel], towards[sel])
-        derivs[start:start + len(sel)] = weighted_jets(
-            xyz, nbr, sel, normals, e1, e2, scale, width * scale, _EXPONENTS[degree], _RIDGE)
+        sl = slice(start, start + len(sel))
+        if gather:
+            derivs[sl], counts[sl] = ring_jets(xyz, indptr, indices, rings, sel, normals, e1,
+                                               e2, scale, width * scale, _EXPONENTS[degree],
+                                               _RIDGE)
+            return
+        derivs[sl] = weighted_jets(xyz, nbr, sel, normals, e1, e2, scale, width * scale,
+                                   _EXPONENTS[degree], _RIDGE)
+        counts[sl] = np.count_nonzero(nbr[sel] >= 0, axis=1)
 
     def fit(start: int) -> None:
         sel = at[start:start + chunk]
         sl = slice(start, start + len(sel))
         idx = nbr[sel]
         valid = idx >= 0
+        counts[sl] = valid.sum(axis=1)
         take = np.where(valid, idx, sel[:, None])  # padding: the vertex itself, d = 0
         d = [c[take] - c[sel][:, None] for c in xyz]
         if width is None:
@@ -515,7 +567,7 @@ def _fit_jets(
     else:
         for start in starts:
             work(start)
-    return derivs, noise_var, (nbr[at] >= 0).sum(axis=1)
+    return derivs, noise_var, counts
 
 
 def _graph_curvature(derivs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -634,11 +686,12 @@ def jet_curvature(
     if rings is None:  # ours to choose: within the memory budget too
         rings = min(auto_rings(vertices, faces, edges=edges), max_rings(len(vertices)))
     rings = int(checked.get("rings", rings))
-    derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width, edges=edges)
-    k, h = _graph_curvature(derivs)
-    # The frames the fits were made in (the same function of the mesh as in _fit_jets).
     normals = vertex_normals(vertices, faces)
-    e1, e2 = _tangent_frames(normals, _first_neighbour_direction(vertices, faces, edges))
+    towards = _first_neighbour_direction(vertices, faces, edges)
+    derivs, _, _ = _fit_jets(vertices, faces, rings, degree, width, edges=edges,
+                             normals=normals, towards=towards)
+    k, h = _graph_curvature(derivs)
+    e1, e2 = _tangent_frames(normals, towards)  # the frames the fits were made in
     unit_n, tensor = _graph_tensor(derivs, normals, e1, e2)
     return _from_gaussian_mean(k, h, f"jet(rings={rings}, degree={degree})", unit_n, tensor)
 
