@@ -71,16 +71,23 @@ def plain_loop(ts: list[Task], folder: BatchFolder) -> float:
 def warmed_worker(ts: list[Task], folder: BatchFolder):
     """The batch on one single-threaded Dask worker that has run a task already.
 
-    The plain loop is timed after a first task too (the imports, the compiled jet
-    kernel), so both sides do the same work; the worker's start is in the cluster's.
+    Both it and the plain loop run the first task once before they are timed (the
+    imports, the compiled jet kernel, the first allocations), so both sides do the same
+    work; the worker's start is the cluster's.
     """
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                       dashboard_address=None, silence_logs=50) as cluster:
         with Client(cluster) as client:
-            client.submit(run_task, tasks(1, 10, 5)[0], pure=False).result()
+            client.submit(run_task, ts[0], pure=False).result()
         return run_batch(ts, folder, scheduler=cluster.scheduler_address, progress=Quiet)
+
+
+def in_tasks(folder: BatchFolder) -> float:
+    """Seconds the batch's tasks took inside themselves (the rows' ``time_task_s``)."""
+    return sum(json.loads(p.read_text())["time_task_s"]
+               for p in (folder.path / "rows").glob("*.json"))
 
 
 def throughput(n: int, rounds: int) -> None:
@@ -90,27 +97,30 @@ def throughput(n: int, rounds: int) -> None:
         run_task(ts[0])  # numba's kernel and the imports, once
         loops, ones = [], []
         with tempfile.TemporaryDirectory() as d:
-            # the loop and one Dask worker take turns, so that a change in the machine's
-            # load falls on both; the best of each is compared
+            # The loop and one Dask worker take turns, so that a change in the machine's
+            # load falls on both; the best of each is compared. Dask's own time is what
+            # its run took beyond the time inside its tasks: that part no load explains.
             for r in range(rounds):
                 loops.append(plain_loop(ts, BatchFolder(Path(d) / f"loop{r}")))
-                ones.append(warmed_worker(ts, BatchFolder(Path(d) / f"one{r}")))
+                folder = BatchFolder(Path(d) / f"one{r}")
+                run = warmed_worker(ts, folder)
+                ones.append((run.compute_seconds, run.compute_seconds - in_tasks(folder)))
             many = run_batch(ts, BatchFolder(Path(d) / "many"), progress=Quiet)
             peak = max(json.loads(p.read_text()).get("worker_peak_rss_mb") or 0
                        for p in (Path(d) / "many" / "rows").glob("*.json"))
-        one = min(ones, key=lambda b: b.compute_seconds)
-        rows.append((grid, k, n, min(loops), one, many, peak))
+        rows.append((grid, k, n, min(loops), min(ones), many, peak))
     print(f"{local_workers()} workers on this machine; {n} surfaces each run; the loop and "
           f"one warmed Dask worker take turns, best of {rounds} each; the 2-worker times are "
           "the whole run (cluster start and stop included) / from the first task to the "
           "last result\n")
-    print("| mesh × modes | plain loop, 1 thread | Dask, 1 warmed worker (overhead) | "
-          f"Dask, {local_workers()} workers | surfaces / min | peak RSS a worker |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: |")
-    for grid, k, count, loop, one, many, peak in rows:
+    print("| mesh × modes | plain loop, 1 thread | Dask, 1 warmed worker (ratio) | "
+          f"Dask's own time | Dask, {local_workers()} workers | surfaces / min | "
+          "peak RSS a worker |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for grid, k, count, loop, (one, own), many, peak in rows:
         verts = {40: "5,025", 80: "20,081", 120: "45,225"}.get(grid, str(grid))
-        print(f"| {verts} × {k} | {loop:.2f} s | {one.compute_seconds:.2f} s "
-              f"({100 * (one.compute_seconds / loop - 1):+.0f} %) | {many.seconds:.1f} / "
+        print(f"| {verts} × {k} | {loop:.2f} s | {one:.2f} s ({100 * (one / loop - 1):+.0f} %) "
+              f"| {own:.2f} s ({100 * own / one:.1f} %) | {many.seconds:.1f} / "
               f"{many.compute_seconds:.1f} s | {60 * count / many.seconds:.1f} | "
               f"{peak:.0f} MiB |")
 
