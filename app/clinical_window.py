@@ -82,7 +82,13 @@ def on_result(window, kind: str, payload: object) -> None:
             return
         window.recon = Reconstructor(payload, window.eigenbasis.vectors)
         if window.pending is not None and window.shown is not None:
-            window.shown = window.pending  # a choice of reconstruction alone: now shown
+            before, window.shown = window.shown, window.pending  # a reconstruction job
+            # alone (the basis was here): what else the state changed is shown now too
+            if before.field != window.shown.field:
+                window._show_fields()
+                window.turns.add("spectrum", lambda: window._show_spectrum(eigenvalues=False))
+            elif before.k != window.shown.k:
+                window.spectrum.move_marker(window.shown.k)
         window._show_reconstruction()
 
 

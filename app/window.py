@@ -102,6 +102,11 @@ def caption_text(state: ViewerState, n_vertices: int, k: int) -> str:
             f"curvature {state.curvature}")
 
 
+def _same_basis(a: ViewerState, b: ViewerState) -> bool:
+    """Whether two states have the same surface, curvature and modes computed."""
+    return a.geometry_key() == b.geometry_key() and a.kmax == b.kmax
+
+
 class ExportDialog(QDialog):
     """Asks what to export: the active view or all views, scale, transparency."""
 
@@ -411,8 +416,12 @@ class MainWindow(QMainWindow):
             return
         self.controls.show_error("")
         self._mark_stale(False)
-        if (self.shown is not None and st.geometry_key() == self.shown.geometry_key()
-                and st.kmax == self.shown.kmax and self.eigenbasis is not None
+        # No job when the surface and basis on screen are the ones asked for, and the last
+        # job sent (which may still be on its way) is for them too: a change undone before
+        # its result arrives must be asked for again, or that result would be shown.
+        if (self.shown is not None and _same_basis(st, self.shown)
+                and (self.pending is None or _same_basis(st, self.pending))
+                and self.eigenbasis is not None
                 and not clinical_window.needs_job(self, st)):
             self.shown = st
             self._view_changed()
