@@ -8,7 +8,6 @@ import pytest
 from app.clinical import COLOUR_SCALES, band_scale
 from app.clinical_engine import raster
 from app.state import ViewerState, load_session
-from app.window import MainWindow
 from lbcore.analysis import build_surface
 from lbcore.curvature import estimate_curvature
 from lbcore.readouts import interpolate, maps_for, readouts
@@ -75,15 +74,16 @@ def test_session_loader_checks_the_clinical_choices(tmp_path):
 
 # -- the window ------------------------------------------------------------------------------
 @pytest.fixture
-def window(qtbot):
-    w = MainWindow(SMALL)
-    qtbot.addWidget(w)
-    w.resize(1500, 950)
-    w.show()
-    with qtbot.waitSignal(w.computed, timeout=120_000):
-        pass
-    yield w
-    w.close()
+def window(shared_window):
+    """The window kept across this module's tests, reset to its first state (conftest)."""
+    return shared_window(SMALL, (1500, 950))
+
+
+@pytest.fixture
+def fresh_window(new_window):
+    """A window and engine of the test's own (for counting the engine's solves of one
+    surface: the engine keeps the last geometry's Dirichlet modes)."""
+    return new_window(SMALL, (1500, 950))
 
 
 def grab(widget) -> np.ndarray:
@@ -170,7 +170,8 @@ def _k_moves_without_solving(window, qtbot):
     return window.views[3].title.text()
 
 
-def test_basis_and_target_change_view_d_and_k_moves_do_not_solve(window, qtbot):
+def test_basis_and_target_change_view_d_and_k_moves_do_not_solve(fresh_window, qtbot):
+    window = fresh_window
     window.clinical_action.setChecked(True)
     window.settle()
     neumann = window.views[3].actor.mapper.dataset.points.copy()

@@ -15,7 +15,6 @@ import psutil
 import pytest
 
 from app.state import SESSION_FORMAT, ViewerState
-from app.window import MainWindow
 
 pytestmark = pytest.mark.gui
 
@@ -25,14 +24,9 @@ SMALL = ViewerState(grid=16, kmax=30, k=10)
 
 
 @pytest.fixture
-def window(qtbot):
-    w = MainWindow(SMALL)
-    qtbot.addWidget(w)
-    w.show()
-    with qtbot.waitSignal(w.computed, timeout=120_000):
-        pass
-    yield w
-    w.close()
+def window(shared_window):
+    """The window kept across tests, reset to its first state (conftest)."""
+    return shared_window(SMALL, (1600, 1000))  # MainWindow's own size
 
 
 def _doc(state=None, view=None, **extra):

@@ -26,15 +26,15 @@ def picture_ok(img):
 
 
 @pytest.fixture
-def window(qtbot):
-    w = MainWindow(SMALL)
-    qtbot.addWidget(w)
-    w.resize(1400, 900)
-    w.show()
-    with qtbot.waitSignal(w.computed, timeout=120_000):
-        pass
-    yield w
-    w.close()
+def window(shared_window):
+    """The window kept across this module's tests, reset to its first state (conftest)."""
+    return shared_window(SMALL, (1400, 900))
+
+
+@pytest.fixture
+def fresh_window(new_window):
+    """A window of the test's own: its start, its engine's crash, its process's memory."""
+    return new_window(SMALL, (1400, 900))
 
 
 def lone_view(qtbot, backend, grid):
@@ -62,7 +62,8 @@ def bump_screen_box(view, x, y, z, half=25):
     return slice(max(r - half, 0), r + half), slice(max(c - half, 0), c + half)
 
 
-def test_starts_with_results(window):
+def test_starts_with_results(fresh_window):
+    window = fresh_window
     assert window.surface.n_vertices == 1_793
     assert window.eigenbasis.k == 60
     assert "ready" in window.statusBar().currentMessage()
@@ -146,18 +147,27 @@ def test_superseded_results_are_never_shown(window, qtbot):
         if item[0] == "surface" and item[1] == first:
             old_surface.set()
 
-    r._received.connect(spy, Qt.ConnectionType.DirectConnection)
     shown = []
-    r.result.connect(lambda kind, p: shown.append(p.params.h0) if kind == "surface" else None)
-    with signals_blocked(slider):
-        slider.setValue(0.1)
-    window.request()
-    # the older job's surface reaches this process before the newer job is sent ...
-    assert old_surface.wait(120)
-    with signals_blocked(slider):
-        slider.setValue(0.3)
-    with qtbot.waitSignal(window.computed, timeout=120_000):
+
+    def surfaces(kind, p):
+        if kind == "surface":
+            shown.append(p.params.h0)
+
+    r._received.connect(spy, Qt.ConnectionType.DirectConnection)
+    r.result.connect(surfaces)
+    try:
+        with signals_blocked(slider):
+            slider.setValue(0.1)
         window.request()
+        # the older job's surface reaches this process before the newer job is sent ...
+        assert old_surface.wait(120)
+        with signals_blocked(slider):
+            slider.setValue(0.3)
+        with qtbot.waitSignal(window.computed, timeout=120_000):
+            window.request()
+    finally:
+        r._received.disconnect(spy)
+        r.result.disconnect(surfaces)
     assert ("surface", first) in arrived
     # ... and is never shown: only the latest request's results reach the window
     assert shown == [pytest.approx(0.3)]
@@ -215,7 +225,8 @@ def test_session_round_trip_and_bad_files(window, tmp_path, qtbot):
 
 
 @pytest.mark.slow
-def test_memory_stays_flat_over_200_updates(window, qtbot):
+def test_memory_stays_flat_over_200_updates(fresh_window, qtbot):
+    window = fresh_window
     proc = psutil.Process()
     for k in range(1, 21):
         window.controls.k.setValue(k)
@@ -245,7 +256,7 @@ def _shared_mappings() -> int:
 
 
 @pytest.mark.slow
-def test_closing_while_computing_is_clean(qtbot):
+def test_closing_while_computing_is_clean(qtbot, no_shared_window):
     import gc
 
     w = MainWindow(replace(SMALL, grid=60, kmax=150))
@@ -300,7 +311,8 @@ def test_k_change_while_a_new_density_is_computed(window, qtbot):
     assert window.views[3].actor.mapper.dataset.n_points == 5025
 
 
-def test_a_crashed_engine_is_reported_and_restarted(window, qtbot):
+def test_a_crashed_engine_is_reported_and_restarted(fresh_window, qtbot):
+    window = fresh_window
     window.runner._process.kill()
     qtbot.waitUntil(lambda: "stopped unexpectedly" in window.controls.error.text(),
                     timeout=20_000)
@@ -711,8 +723,11 @@ def test_progress_bar_is_determinate_and_ends_full(window, qtbot):
     bar = window.progress
     seen = []
     bar.valueChanged.connect(seen.append)
-    with qtbot.waitSignal(window.computed, timeout=120_000):
-        window.controls.sliders["h0"].setValue(0.3)
+    try:
+        with qtbot.waitSignal(window.computed, timeout=120_000):
+            window.controls.sliders["h0"].setValue(0.3)
+    finally:
+        bar.valueChanged.disconnect(seen.append)
     assert bar.maximum() == 100 and bar.minimum() == 0  # not a busy indicator
     assert seen == sorted(seen) and seen[-1] == 100
     assert any(0 < v < 100 for v in seen)

@@ -14,7 +14,6 @@ from PySide6.QtGui import QDragEnterEvent, QDropEvent
 from PySide6.QtWidgets import QApplication
 
 from app.state import ViewerState
-from app.window import MainWindow
 from lbcore.fit import fit_biconic
 from lbcore.limits import lattice_vertex_count
 from lbcore.mesh import disk_mesh
@@ -31,15 +30,9 @@ PATIENT_WORDS = ("Zzyzxfake", "Quorvina", "29/02/1904", "FAKE-ID-7731")
 
 
 @pytest.fixture
-def window(qtbot):
-    w = MainWindow(SMALL)
-    qtbot.addWidget(w)
-    w.resize(1400, 900)
-    w.show()
-    with qtbot.waitSignal(w.computed, timeout=120_000):
-        pass
-    yield w
-    w.close()
+def window(shared_window):
+    """The window kept across this module's tests, reset to its first state (conftest)."""
+    return shared_window(SMALL, (1400, 900))
 
 
 def open_and_wait(window, qtbot, path, **kw):
