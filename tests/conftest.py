@@ -18,6 +18,22 @@ settings.register_profile("ci", max_examples=300, deadline=None,
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "quick"))
 
 
+def pytest_addoption(parser):
+    parser.addoption("--test-order", default="file", metavar="file|reverse|SEED",
+                     help="run the collected tests in file order, reversed, or shuffled with "
+                          "an integer seed (to check that tests do not depend on their order)")
+
+
+def pytest_collection_modifyitems(config, items):
+    order = config.getoption("--test-order")
+    if order == "reverse":
+        items.reverse()
+    elif order != "file":
+        import random
+
+        random.Random(int(order)).shuffle(items)
+
+
 @pytest.fixture(scope="session")
 def small_a():
     """Test A at SNR 90 dB on a 1,257-vertex lattice, 60 modes."""
@@ -197,6 +213,9 @@ def open_window(qtbot, state, size):
 class SharedWindow:
     """One window kept across tests; :meth:`get` resets it to its first state."""
 
+    fingerprint = staticmethod(fingerprint)
+    diff = staticmethod(fingerprint_diff)
+
     def __init__(self) -> None:
         self.window = None
         self.key = None
@@ -358,16 +377,17 @@ def _set_panel_state(panel, state: tuple) -> None:
 
 
 @pytest.fixture(scope="session")
-def _shared_window(qapp):
+def window_pool(qapp):
+    """The :class:`SharedWindow` of the session."""
     shared = SharedWindow()
     yield shared
     shared.close()
 
 
 @pytest.fixture
-def shared_window(_shared_window, qtbot):
+def shared_window(window_pool, qtbot):
     """``shared_window(state, size)``: the window kept for ``(state, size)``, reset."""
-    return lambda state, size: _shared_window.get(qtbot, state, size)
+    return lambda state, size: window_pool.get(qtbot, state, size)
 
 
 @pytest.fixture
@@ -377,6 +397,6 @@ def new_window(qtbot):
 
 
 @pytest.fixture
-def no_shared_window(_shared_window):
+def no_shared_window(window_pool):
     """Close the shared window (for tests that count what the whole process holds)."""
-    _shared_window.close()
+    window_pool.close()
