@@ -376,12 +376,21 @@ def _set_panel_state(panel, state: tuple) -> None:
     panel.aperture.setEnabled(enabled)
 
 
+_POOL = SharedWindow()
+
+
 @pytest.fixture(scope="session")
 def window_pool(qapp):
-    """The :class:`SharedWindow` of the session."""
-    shared = SharedWindow()
-    yield shared
-    shared.close()
+    """The :class:`SharedWindow` of the session (its window lasts one module at most)."""
+    yield _POOL
+    _POOL.close()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _shared_window_ends_with_its_module():
+    """No window (nor its engine process) outlives the module that used it."""
+    yield
+    _POOL.close()
 
 
 @pytest.fixture
