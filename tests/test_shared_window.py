@@ -63,6 +63,7 @@ def test_a_reset_window_is_a_new_window(shared_window, window_pool, new_window, 
     assert window_pool.diff(fresh, window_pool.fingerprint(w)) == []
     # ... and the state recorded as the first one is a new window's
     other = new_window(SMALL, SIZE)
+    other.settle()  # the turns after its first `computed` (as the pool's first state)
     assert window_pool.diff(fresh, window_pool.fingerprint(other)) == []
 
 
