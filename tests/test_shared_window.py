@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 from superqt.utils import signals_blocked
+from viewer_windows import fingerprint, fingerprint_diff
 
 from app.state import ViewerState
 
@@ -56,15 +57,15 @@ def test_a_reset_window_is_a_new_window(shared_window, window_pool, new_window, 
     w.open_batch(_tiny_batch(tmp_path))  # a browser left open
     w.export_views(tmp_path / "x.png")
     c.sliders["h0"].setValue(0.3)  # a job left on its way
-    changed = window_pool.fingerprint(w)
-    assert len(window_pool.diff(fresh, changed)) > 50  # the check sees all that ...
+    changed = fingerprint(w)
+    assert len(fingerprint_diff(fresh, changed)) > 50  # the check sees all that ...
     # ... the reset undoes it (get() raises if any difference is left) ...
     assert shared_window(SMALL, SIZE) is w
-    assert window_pool.diff(fresh, window_pool.fingerprint(w)) == []
+    assert fingerprint_diff(fresh, fingerprint(w)) == []
     # ... and the state recorded as the first one is a new window's
     other = new_window(SMALL, SIZE)
     other.settle()  # the turns after its first `computed` (as the pool's first state)
-    assert window_pool.diff(fresh, window_pool.fingerprint(other)) == []
+    assert fingerprint_diff(fresh, fingerprint(other)) == []
 
 
 def _tiny_batch(tmp_path):
@@ -99,7 +100,7 @@ def test_the_check_after_a_reset_sees_a_leak(shared_window, window_pool, qtbot, 
         _computed(w, qtbot, lambda: w.opener.open_file(PENTACAM))
     else:
         w.show_shortcuts()
-    assert window_pool.diff(fresh, window_pool.fingerprint(w)) != []
+    assert fingerprint_diff(fresh, fingerprint(w)) != []
 
 
 @pytest.mark.xfail(strict=True, reason="MainWindow.request compares the controls with the "
