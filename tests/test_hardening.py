@@ -453,7 +453,7 @@ ARG = st.one_of(
     st.sampled_from(["3", "0", "-1", "1e308", "nan", "igl", "jet", "edge", "rings=2", "rx=1e300",
                      "piston=1e20", "qx=-1", "1,2,3", "1e20,0,0", "x", "", "=", "dense",
                      "radius=0", "width=0.3", "2.5", "dirichlet", "measured"]),
-    st.text(max_size=6))
+    st.text(st.characters(exclude_characters="\x00"), max_size=6))  # argv has no NUL
 
 
 @pytest.mark.slow
