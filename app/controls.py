@@ -352,6 +352,9 @@ class ControlPanel(QWidget):
                                 (self.recon_basis, st.recon_basis),
                                 (self.recon_target, st.recon_target)):
                 box_.setCurrentIndex(max(0, box_.findData(value)))
+        for note in self.notes.values():  # a typed value's note is about the state before
+            note.typed = None
+            note.say("")
         self._recon_method_picked()
 
     def show_error(self, text: str) -> None:

@@ -193,6 +193,7 @@ class Opener(QObject):
         if self._good is not None:
             self._previous_raw = None
         self.say("")
+        self.fit_note.hide()  # the session's values, not a fit's
         self.sync_mode()
 
     def _offer_fields(self, raw: object) -> None:

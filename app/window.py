@@ -695,6 +695,7 @@ class MainWindow(QMainWindow):
         preset = VIEWER_PRESETS[name]
         st = self.shown or self.base
         self.base = replace(st, input=None, **preset)  # parameters, motion and scale
+        self.opener.fit_note.hide()  # the values are the preset's, not a fit's
         self.opener.sync_mode()
         self.controls.set_state(self.base)
         idx = self.controls.preset.findText(name)
@@ -824,6 +825,7 @@ class MainWindow(QMainWindow):
             return
         self.base = candidate
         self.controls.set_state(self.base)
+        self.opener.fit_note.hide()
         self.statusBar().showMessage(f"{label} from the batch")
         self.request()
 

@@ -103,9 +103,6 @@ def test_the_check_after_a_reset_sees_a_leak(shared_window, window_pool, qtbot, 
     assert fingerprint_diff(fresh, fingerprint(w)) != []
 
 
-@pytest.mark.xfail(strict=True, reason="MainWindow.request compares the controls with the "
-                   "state shown, not with the one still being computed: a change undone "
-                   "before its result arrives sends nothing, and the undone change is shown")
 def test_a_change_undone_before_its_result_arrives_is_not_shown(shared_window, qtbot):
     w = shared_window(SMALL, SIZE)
     slider = w.controls.sliders["h0"]
@@ -121,8 +118,6 @@ def test_a_change_undone_before_its_result_arrives_is_not_shown(shared_window, q
     assert w.surface.params.h0 == pytest.approx(0.2)
 
 
-@pytest.mark.xfail(strict=True, reason="a job for a reconstruction choice alone sets the "
-                   "state shown but does not move the spectrum's k marker")
 def test_a_session_changing_k_and_the_reconstruction_moves_the_k_marker(shared_window, qtbot,
                                                                        tmp_path):
     w = shared_window(SMALL, SIZE)

@@ -586,6 +586,11 @@ def test_typed_values_outside_a_slider_range_are_said_inline(window, qtbot):
     assert not c.notes["h0"].isVisible()
     c.sliders["qx"].setValue(-0.27)  # a drag or a key clears it too
     assert not c.notes["qx"].isVisible()
+    _type_into(qtbot, c.sliders["qx"], "5")
+    assert c.notes["qx"].isVisible()
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.apply_preset("fig5-A")  # a whole new state: the note was about the old one
+    assert not c.notes["qx"].isVisible()
 
 
 def test_k_slider_starts_where_view_d_shows_a_surface(window, qtbot):

@@ -252,6 +252,9 @@ def test_fit_model_puts_the_fit_into_the_sliders_and_pins_the_surface(window, qt
     note = window.opener.fit_note
     assert note.isVisible() and "EXAMPLE_OD_ELE.CSV" in note.text() and "pinned" in note.text()
     assert "distance to the pinned surface" in window.spectrum.distance.text()
+    with qtbot.waitSignal(window.computed, timeout=120_000):
+        window.apply_preset("A")  # the sliders hold the preset's values now, not the fit's
+    assert not note.isVisible()
 
 
 def test_edit_as_model_and_a_model_pinned_against_a_measured_surface(window, qtbot):
