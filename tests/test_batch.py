@@ -309,8 +309,11 @@ print(refaults())
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc tunables")
 def test_heap_thresholds_stop_a_dask_like_process_refaulting_its_arrays():
     def faults(mode, **env):
+        # (a Dask nanny sets its variables in the environment of the process that runs
+        # it too: after a batch in this process they are in os.environ)
+        clean = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
         out = subprocess.run([PY, "-c", _REFAULTS, mode], capture_output=True, text=True,
-                             check=True, env={**os.environ, **env})
+                             check=True, env={**clean, **env})
         return int(out.stdout.split()[-1])
 
     pages = (16 << 20) // os.sysconf("SC_PAGE_SIZE")
