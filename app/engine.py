@@ -18,7 +18,7 @@ from lbcore.spectral import Projections
 
 from .clinical_engine import EngineCache, clinical_data, recon_key
 from .state import ViewerState
-from .transfer import SHARED, exit_on_terminate, send_item
+from .transfer import SHARED, exit_on_terminate, exiting, send_item
 
 __all__ = ["Job", "BasisExtra", "Done", "pipeline", "serve", "solves"]
 
@@ -166,6 +166,8 @@ def serve(conn) -> None:
         _serve_jobs(conn)
     except (EOFError, BrokenPipeError, ConnectionResetError):
         log.debug("the window's end of the pipe closed; the engine stops")
+    finally:
+        exiting()  # from here the exit handlers run; a late SIGTERM must not cut them
 
 
 def _follow_parent() -> None:

@@ -40,7 +40,7 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
-__all__ = ["CHUNK_BYTES", "PREFIX", "SharedArrays", "SHARED", "exit_on_terminate",
+__all__ = ["CHUNK_BYTES", "PREFIX", "SharedArrays", "SHARED", "exit_on_terminate", "exiting",
            "send_item", "receive_items"]
 
 log = logging.getLogger(__name__)
@@ -247,7 +247,26 @@ def exit_on_terminate() -> None:
     signal.signal(signal.SIGTERM, _terminated)
 
 
+#: Set once this process is on its way out: a SIGTERM then changes nothing.
+_exiting = False
+
+
+def exiting() -> None:
+    """Say that this process is ending by itself (its exit handlers will run).
+
+    A SIGTERM after this is ignored: raised as ``SystemExit`` inside an exit
+    handler, it would stop that handler half-way and print a traceback. When the
+    window dies, its engine sees the pipe close and gets the parent-death SIGTERM at
+    nearly the same moment.
+    """
+    global _exiting
+    _exiting = True
+
+
 def _terminated(signum: int, frame) -> None:
+    if _exiting:
+        return
+    exiting()  # a second SIGTERM while this one unwinds: ignored too
     sys.exit(128 + signum)
 
 

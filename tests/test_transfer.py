@@ -276,3 +276,30 @@ def test_stopping_the_engine_mid_solve_leaves_no_block(how):
     assert not any(exists(n) for n in names)
     if os.path.isdir("/dev/shm"):
         assert left_in_dev_shm(proc.pid) == []
+
+
+_SIGTERM_SELF = r"""
+import os, signal, sys
+from app import transfer
+transfer.exit_on_terminate()
+if sys.argv[1] == "ending":
+    transfer.exiting()
+os.kill(os.getpid(), signal.SIGTERM)
+print("still here", flush=True)
+"""
+
+
+@pytest.mark.skipif(os.name == "nt", reason="no SIGTERM handler on Windows")
+def test_a_sigterm_ends_the_engine_unless_it_is_ending_by_itself_already():
+    import subprocess
+
+    def run(mode):
+        return subprocess.run([sys.executable, "-c", _SIGTERM_SELF, mode], capture_output=True,
+                              text=True, timeout=60, cwd=os.path.dirname(os.path.dirname(
+                                  os.path.abspath(__file__))))
+
+    working = run("working")
+    assert working.returncode == 128 + 15 and "still here" not in working.stdout
+    assert "Traceback" not in working.stderr
+    ending = run("ending")  # the exit handlers are running: the signal must not cut them
+    assert ending.returncode == 0 and "still here" in ending.stdout, ending.stderr
