@@ -100,21 +100,29 @@ def _order_q(exp_a, exp_c):  # pragma: no cover - compiled
     return 2 * degree + 1
 
 
+@nb.njit(nogil=True, cache=True)
+def _point_work(q, m):  # pragma: no cover - compiled
+    """Work arrays of a fit over up to ``m`` points.
+
+    The weight · u^a and v^c rows (q, m); u, v and the heights (m,).
+    """
+    return np.empty((q, m)), np.empty((q, m)), np.empty(m), np.empty(m), np.empty(m)
+
+
+@nb.njit(nogil=True, cache=True)
+def _fit_work(q, p):  # pragma: no cover - compiled
+    """Work arrays of a fit of ``p`` monomials: moments (q, q), Gram (p, p), rhs, diagonal."""
+    return np.zeros((q, q)), np.empty((p, p)), np.empty(p), np.empty(p)
+
+
 @nb.njit(nogil=True, cache=True, fastmath=True)
 def _fit(x, y, z, nbr, sel, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c,
          ridge_rel, damped, out):  # pragma: no cover - compiled; tested through weighted_jets
     m = nbr.shape[1]
     p = exp_a.shape[0]
     q = _order_q(exp_a, exp_c)
-    wu = np.empty((q, m))  # weight · u^a, one row a power
-    vp = np.empty((q, m))  # v^c
-    uu = np.empty(m)
-    vv = np.empty(m)
-    hw = np.empty(m)  # heights
-    mom = np.zeros((q, q))
-    gram = np.empty((p, p))
-    rhs = np.empty(p)
-    diag = np.empty(p)
+    wu, vp, uu, vv, hw = _point_work(q, m)
+    mom, gram, rhs, diag = _fit_work(q, p)
     for j in range(sel.shape[0]):
         i = sel[j]
         _fit_one(x, y, z, nbr[i], i, j, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c,
@@ -154,23 +162,18 @@ def _ring(indptr, indices, rings, i, mark, stamp, buf, ascending=True
 
 
 @nb.njit(nogil=True, cache=True)
-def _ring_counts(indptr, indices, rings, sel, counts):  # pragma: no cover - compiled
+def _ring_rows(indptr, indices, rings, sel, counts, table):  # pragma: no cover - compiled
+    # With a table of no columns, a counting pass (no sort, nothing written but counts).
     n = indptr.shape[0] - 1
     mark = np.full(n, -1, dtype=np.int64)
     buf = np.empty(n, dtype=np.int64)
+    rows = table.shape[1] > 0
     for j in range(sel.shape[0]):
-        counts[j] = _ring(indptr, indices, rings, sel[j], mark, j, buf, False)
-
-
-@nb.njit(nogil=True, cache=True)
-def _ring_rows(indptr, indices, rings, sel, table):  # pragma: no cover - compiled
-    n = indptr.shape[0] - 1
-    mark = np.full(n, -1, dtype=np.int64)
-    buf = np.empty(n, dtype=np.int64)
-    for j in range(sel.shape[0]):
-        c = _ring(indptr, indices, rings, sel[j], mark, j, buf)
-        table[j, :c] = buf[:c]
-        table[j, c:] = -1
+        c = _ring(indptr, indices, rings, sel[j], mark, j, buf, rows)
+        counts[j] = c
+        if rows:
+            table[j, :c] = buf[:c]
+            table[j, c:] = -1
 
 
 @nb.njit(nogil=True, cache=True, fastmath=True)
@@ -183,26 +186,15 @@ def _fit_rings(x, y, z, indptr, indices, rings, sel, normals, e1, e2, inv_scale,
     mark = np.full(n, -1, dtype=np.int64)
     buf = np.empty(n, dtype=np.int64)
     m = 64  # the work arrays grow with the largest neighbourhood so far
-    wu = np.empty((q, m))
-    vp = np.empty((q, m))
-    uu = np.empty(m)
-    vv = np.empty(m)
-    hw = np.empty(m)
-    mom = np.zeros((q, q))
-    gram = np.empty((p, p))
-    rhs = np.empty(p)
-    diag = np.empty(p)
+    wu, vp, uu, vv, hw = _point_work(q, m)
+    mom, gram, rhs, diag = _fit_work(q, p)
     for j in range(sel.shape[0]):
         i = sel[j]
         c = _ring(indptr, indices, rings, i, mark, j, buf)
         counts[j] = c
         if c > m:
             m = max(c, 2 * m)
-            wu = np.empty((q, m))
-            vp = np.empty((q, m))
-            uu = np.empty(m)
-            vv = np.empty(m)
-            hw = np.empty(m)
+            wu, vp, uu, vv, hw = _point_work(q, m)
         _fit_one(x, y, z, buf[:c], i, j, normals, e1, e2, inv_scale, inv_two_s2, exp_a, exp_c,
                  ridge_rel, damped, out, wu, vp, uu, vv, hw, mom, gram, rhs, diag)
 
@@ -429,9 +421,10 @@ def ring_table(indptr: np.ndarray, indices: np.ndarray, rings: int,
             for part in parts:
                 fn(part)
 
-    each(lambda part: _ring_counts(ip, ix, int(rings), sel[part], counts[part]))
+    none = np.empty((len(sel), 0), dtype=np.int64)
+    each(lambda part: _ring_rows(ip, ix, int(rings), sel[part], counts[part], none[part]))
     table = np.empty((len(sel), int(counts.max(initial=0))), dtype=np.int64)
-    each(lambda part: _ring_rows(ip, ix, int(rings), sel[part], table[part]))
+    each(lambda part: _ring_rows(ip, ix, int(rings), sel[part], counts[part], table[part]))
     return table
 
 
