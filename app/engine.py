@@ -196,7 +196,7 @@ def _follow_parent() -> None:
 
 def _serve_jobs(conn) -> None:
     # It runs at normal priority: since the window renders on a thread of its own it
-    # needs little CPU, and at nice 10 (session 2) a geometry change at 20,081
+    # needs little CPU, and at nice 10 (measured once) a geometry change at 20,081
     # vertices took 14.3 s instead of 10.8 s on this shared machine, stalls no shorter.
     # The compiled jet fits load (~1 s: numba and the cached code) while the window builds.
     threading.Thread(target=_warm_up, name="warm-up", daemon=True).start()
