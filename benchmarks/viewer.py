@@ -57,7 +57,7 @@ def reference_seconds(state: ViewerState, solver: str = "arpack") -> float:
 def wait_for(app, predicate, timeout_s=600.0):
     """Run the event loop until ``predicate()``, sleeping between events as ``exec`` does.
 
-    (Polling every 2 ms instead would take 0.05 s of CPU a 2 s wait from
+    (Polling every 2 ms would take 0.05 s of CPU a 2 s wait from
     the engine it measures; a heartbeat timer bounds each wait instead.)
     """
     t0 = time.perf_counter()
