@@ -105,7 +105,8 @@ def throughput(n: int, rounds: int) -> None:
                 folder = BatchFolder(Path(d) / f"one{r}")
                 run = warmed_worker(ts, folder)
                 ones.append((run.compute_seconds, run.compute_seconds - in_tasks(folder)))
-            many = run_batch(ts, BatchFolder(Path(d) / "many"), progress=Quiet)
+            # the throughput run draws the progress bar, as `lbcore batch` does (on stderr)
+            many = run_batch(ts, BatchFolder(Path(d) / "many"))
             peak = max(json.loads(p.read_text()).get("worker_peak_rss_mb") or 0
                        for p in (Path(d) / "many" / "rows").glob("*.json"))
         rows.append((grid, k, n, min(loops), min(ones), many, peak))
