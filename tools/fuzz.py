@@ -305,8 +305,22 @@ def _run_cli(argv: list[str]) -> tuple[str, str]:
     return "ok", ""
 
 
-def _run_api(spec: dict) -> tuple[str, str]:
+def _refusal(exc: ValueError) -> tuple[str, str]:
+    """A ValueError is a refusal if its message is one non-empty line, else a traceback."""
+    text = str(exc)
+    return ("refused", text) if text and "\n" not in text else ("traceback", text)
+
+
+def _analysed(a) -> tuple[str, str]:
+    """An analysis that ran is ``ok`` only with finite eigenvalues."""
     import numpy as np
+
+    if not np.all(np.isfinite(a.eigenbasis.values)):
+        return "traceback", "non-finite eigenvalues"
+    return "ok", ""
+
+
+def _run_api(spec: dict) -> tuple[str, str]:
 
     from lbcore.analysis import Settings, analyze
     from lbcore.model import PRESETS
@@ -316,11 +330,8 @@ def _run_api(spec: dict) -> tuple[str, str]:
         params = PRESETS["A"].with_values(**spec.pop("params", {}))
         a = analyze(Settings(params=params, **spec))
     except ValueError as exc:
-        text = str(exc)
-        return ("refused", text) if text and "\n" not in text else ("traceback", text)
-    if not np.all(np.isfinite(a.eigenbasis.values)):
-        return "traceback", "non-finite eigenvalues"
-    return "ok", ""
+        return _refusal(exc)
+    return _analysed(a)
 
 
 def _run_session(text: str, tmp: str) -> tuple[str, str]:
@@ -332,8 +343,7 @@ def _run_session(text: str, tmp: str) -> tuple[str, str]:
     try:
         load_session(path)
     except ValueError as exc:
-        text = str(exc)
-        return ("refused", text) if "\n" not in text else ("traceback", text)
+        return _refusal(exc)
     return "ok", ""
 
 
@@ -347,13 +357,11 @@ def _run_npz(data: bytes, tmp: str) -> tuple[str, str]:
         a = load_npz(path)
         a.shape_dna("gaussian")
     except ValueError as exc:
-        text = str(exc)
-        return ("refused", text) if "\n" not in text else ("traceback", text)
+        return _refusal(exc)
     return "ok", ""
 
 
 def _run_surface(case: tuple[str, bytes], tmp: str) -> tuple[str, str]:
-    import numpy as np
 
     from lbcore.analysis import InputSpec, Settings, analyze
 
@@ -365,11 +373,8 @@ def _run_surface(case: tuple[str, bytes], tmp: str) -> tuple[str, str]:
     try:
         a = analyze(Settings(input=InputSpec(path=path), grid=8, k=5))
     except ValueError as exc:
-        text = str(exc)
-        return ("refused", text) if text and "\n" not in text else ("traceback", text)
-    if not np.all(np.isfinite(a.eigenbasis.values)):
-        return "traceback", "non-finite eigenvalues"
-    return "ok", ""
+        return _refusal(exc)
+    return _analysed(a)
 
 
 def _worker(conn, cases: list[tuple[int, str, object]], tmp: str) -> None:
