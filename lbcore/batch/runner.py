@@ -166,8 +166,13 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
                                processes=True, dashboard_address=None,
                                silence_logs=logging.ERROR)
         client = Client(cluster, set_as_default=False)
-    # the same heap as a plain process on every worker, now and joining later
-    client.register_plugin(HeapPlugin(), name=HeapPlugin.name)
+    # The same heap as a plain process on every worker, now and joining later. A speed
+    # matter only: a worker lost while the scheduler hands the plugin round (its retry
+    # comes anyway) must not stop the batch.
+    try:
+        client.register_plugin(HeapPlugin(), name=HeapPlugin.name)
+    except OSError as exc:  # distributed's CommClosedError is one
+        log.warning("the worker heap plugin did not reach every worker (%s); going on", exc)
     return client, cluster
 
 
